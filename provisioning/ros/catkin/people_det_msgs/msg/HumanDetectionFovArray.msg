@@ -1,0 +1,4 @@
+# ROS message PersonPoseFovArray.msg
+std_msgs/Header header
+
+people_det_msgs/HumanDetectionFov[] people
