@@ -9,6 +9,7 @@
 //! - [`bom`], [`cad`], [`battery`]: the bill of materials, the printable parts, the battery budget;
 //! - [`flash`]: flashing the Jetson (SD-card images, the L4T BSP in recovery mode);
 //! - [`remote`]: targets (local, SSH), sudo, facts; [`provision`]: the Jetson's provisioning steps;
+//! - [`ros`]: the live ROS node and its messages;
 //! - [`cli`]: the command line.
 
 pub mod battery;
@@ -23,5 +24,6 @@ pub mod perception;
 pub mod provision;
 pub mod recording;
 pub mod remote;
+pub mod ros;
 
 pub use error::{Error, Result};

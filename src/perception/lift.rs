@@ -6,9 +6,9 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::camera::Intrinsics;
-use super::depth::DepthImage;
 use super::frames::OutputFrame;
 use super::keypoints::{Kp, NUM_KEYPOINTS, Person2D};
+use super::register::DepthLookup;
 
 /// `[lift]` settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -121,7 +121,7 @@ fn mean(points: impl Iterator<Item = Vector3<f32>>) -> Option<Vector3<f32>> {
 /// `i + 0.5`) and are shifted to librealsense's (centres at `i`) before deprojection.
 pub fn lift(
     person: &Person2D,
-    depth: &DepthImage,
+    depth: &(impl DepthLookup + ?Sized),
     intrinsics: &Intrinsics,
     frame: &OutputFrame,
     params: &LiftParams,
@@ -133,7 +133,7 @@ pub fn lift(
         }
         let (u, v) = (x - 0.5, y - 0.5);
         *out = depth
-            .min_in_circle(u, v, params.radius_px, params.min_depth_m, params.max_depth_m)
+            .depth_near(u, v, params.radius_px, params.min_depth_m, params.max_depth_m)
             .map(|d| frame.from_optical(intrinsics.deproject(u, v, d)));
     }
     Person3D { detection: person.clone(), keypoints }
@@ -143,7 +143,7 @@ pub fn lift(
 mod tests {
     use super::*;
     use crate::perception::camera::Distortion;
-    use crate::perception::depth::DepthData;
+    use crate::perception::depth::{DepthData, DepthImage};
 
     #[test]
     fn keypoints_get_the_nearest_depth_and_missing_ones_stay_missing() {

@@ -25,6 +25,7 @@ pub mod model;
 pub mod orient;
 pub mod ortlib;
 pub mod pipeline;
+pub mod register;
 pub mod track;
 
 pub use keypoints::{KEYPOINT_NAMES, Kp, Person2D};

@@ -13,6 +13,7 @@ use super::frames::OutputFrame;
 use super::keypoints::{KEYPOINT_NAMES, NUM_KEYPOINTS, Person2D};
 use super::lift::{LiftParams, Person3D, behind_surface, lift};
 use super::orient::{Heading, OrientParams, orient, yaw_quaternion};
+use super::register::DepthLookup;
 use super::track::{Observation, Tracker, TrackerParams};
 use crate::error::{Error, Result};
 
@@ -118,6 +119,18 @@ impl Perceiver {
                 "use the depth aligned to the colour stream (realsense2_camera align_depth:=true) and its camera_info",
             ));
         }
+        Ok(self.process_lookup(frame, stamp, detections, depth))
+    }
+
+    /// Processes one frame's detections with any source of depth for colour pixels (an
+    /// aligned image, or an unaligned one registered on demand).
+    pub fn process_lookup(
+        &mut self,
+        frame: &str,
+        stamp: f64,
+        detections: &[Person2D],
+        depth: &(impl DepthLookup + ?Sized),
+    ) -> FrameState {
         let p = &self.params;
         let lifted: Vec<Person3D> =
             detections.iter().map(|d| lift(d, depth, &self.intrinsics, &self.frame, &p.lift)).collect();
@@ -173,13 +186,13 @@ impl Perceiver {
         if let Some(i) = engaged {
             people[i].engaged = true;
         }
-        Ok(FrameState {
+        FrameState {
             frame: frame.to_string(),
             stamp,
             frame_id: self.frame.name.clone(),
             engaged_id: engaged.map(|i| people[i].id),
             lifted: tracked.iter().map(|t| lifted[indices[t.observation]].clone()).collect(),
             people,
-        })
+        }
     }
 }

@@ -1,0 +1,14 @@
+//! ROS 1: pepper-kit as a ROS node, spoken natively (TCPROS and XML-RPC through roslibrust).
+//!
+//! - [`msgs`]: the message types, generated from the vendored `.msg` files;
+//! - [`names`]: node names, namespaces and `from:=to` remapping, as every ROS node takes them;
+//! - [`image`]: `sensor_msgs/Image` and `CameraInfo` to the perception stages' types;
+//! - [`sync`]: pairing colour and depth by stamp, keeping only the newest pair;
+//! - [`publish`]: the output messages of one frame (people_det_msgs, ROS4HRI, TF, markers);
+//! - [`node`]: the live node (`pepper-kit run`).
+
+pub mod image;
+pub mod msgs;
+pub mod names;
+pub mod publish;
+pub mod sync;
