@@ -123,6 +123,7 @@ pub struct Settings {
     pub orient: OrientParams,
     pub track: TrackerParams,
     pub fov: FovParams,
+    pub ros: crate::ros::settings::RosSettings,
     /// `[targets.NAME]`: Jetsons named once, for `--host NAME` of the remote commands.
     #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub targets: std::collections::BTreeMap<String, crate::remote::TargetSettings>,
@@ -151,6 +152,7 @@ impl Settings {
         self.lift.validate()?;
         self.track.validate()?;
         self.fov.validate()?;
+        self.ros.validate()?;
         Ok(())
     }
 

@@ -18,6 +18,7 @@ mod model_cmd;
 mod output;
 mod perceive;
 mod provision_cmd;
+mod run_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -58,6 +59,8 @@ pub enum Commands {
     Detect(detect::DetectArgs),
     /// Run the perception runtime offline on a recording (3D, orientation, tracking, field of view).
     Perceive(perceive::PerceiveArgs),
+    /// Run the perception runtime live as a ROS node: camera in, people out (ROS4HRI, people_det_msgs, TF, RViz markers).
+    Run(run_cmd::RunArgs),
     /// Check a pose model.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
@@ -170,6 +173,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Commands::Detect(args) => detect::run(args, &mut settings, &out),
         Commands::Perceive(args) => perceive::run(args, &mut settings, &out),
+        Commands::Run(args) => run_cmd::run(args, &mut settings, &out),
         Commands::Model(cmd) => model_cmd::run(cmd, &mut settings, &out),
         Commands::Config(cmd) => config_cmd::run(cmd, &settings, &out),
         Commands::Kit(cmd) => kit_cmd::run(cmd, &out),

@@ -12,3 +12,5 @@ pub mod msgs;
 pub mod names;
 pub mod publish;
 pub mod sync;
+pub mod settings;
+pub mod node;

@@ -1,0 +1,108 @@
+//! `pepper-kit run`: the perception runtime live, as a ROS 1 node (what the systemd unit
+//! starts on the robot). ROS arguments follow the flags, as for any ROS node:
+//! `pepper-kit run __ns:=/pepper camera/color/image_raw:=/cam/rgb`.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use clap::Args;
+
+use super::{ModelArgs, Output};
+use crate::config::Settings;
+use crate::error::{Error, Result};
+use crate::perception::frames::OutputFrame;
+use crate::perception::pipeline::PerceiveParams;
+use crate::ros::names::RosNames;
+use crate::ros::node::{self, NodeOptions, Status};
+use crate::ros::settings::DepthMode;
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Depth aligned to colour, or in its own camera registered per keypoint [default: ros.depth_mode].
+    #[arg(long, value_enum)]
+    pub depth_mode: Option<DepthMode>,
+    /// Camera extrinsics (pose of camera_link in base_link, YAML): publish people in base_link [default: ros.extrinsics].
+    #[arg(long, value_name = "FILE")]
+    pub extrinsics: Option<PathBuf>,
+    /// Metres per unit of 16UC1 depth [default: lift.depth_scale, 0.001].
+    #[arg(long)]
+    pub depth_scale: Option<f32>,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// ROS arguments: `from:=to` remappings, `__name:=`, `__ns:=`, `__master:=`, `__ip:=`, `__hostname:=`.
+    #[arg(value_name = "ROS_ARGS", trailing_var_arg = true)]
+    pub ros_args: Vec<String>,
+}
+
+fn summary(s: &Status) -> String {
+    format!(
+        "pepper-kit run: {} frames processed ({:.1} Hz), {} dropped, {} refused, mean latency {} ms",
+        s.frames_processed,
+        s.processed_hz,
+        s.frames_dropped,
+        s.messages_refused,
+        s.latency_ms_mean.map_or("-".to_string(), |v| format!("{v:.1}"))
+    )
+}
+
+pub fn run(args: RunArgs, settings: &mut Settings, out: &Output) -> Result<()> {
+    if let Some(m) = args.depth_mode {
+        settings.ros.depth_mode = m;
+    }
+    if let Some(e) = &args.extrinsics {
+        settings.ros.extrinsics = Some(e.clone());
+    }
+    if let Some(s) = args.depth_scale {
+        settings.lift.depth_scale = s;
+    }
+    settings.validate().map_err(Error::usage)?;
+    let names = RosNames::from_args(&args.ros_args, std::env::var("ROS_NAMESPACE").ok().as_deref(), &settings.ros.node_name)?;
+    // `__ip:=` and `__hostname:=` win over the environment, as in rospy and roscpp. Set
+    // before any thread starts (ONNX Runtime's included).
+    // SAFETY: the process is still single-threaded here.
+    unsafe {
+        if let Some(ip) = &names.ip {
+            std::env::set_var("ROS_IP", ip);
+        }
+        if let Some(h) = &names.hostname {
+            std::env::set_var("ROS_HOSTNAME", h);
+        }
+    }
+    let master_uri = names
+        .master_uri
+        .clone()
+        .or_else(|| std::env::var("ROS_MASTER_URI").ok())
+        .unwrap_or_else(|| "http://localhost:11311".to_string());
+    if !master_uri.starts_with("http://") {
+        return Err(Error::usage(format!("ROS master URI '{master_uri}' is not an http:// URI"))
+            .with_hint("set ROS_MASTER_URI=http://HOST:11311 (or __master:=)"));
+    }
+    let frame = match &settings.ros.extrinsics {
+        Some(path) => OutputFrame::from_extrinsics_file(path)?,
+        None => OutputFrame::default(),
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(signal, stop.clone())
+            .map_err(|e| Error::runtime("installing the signal handlers", e.to_string()))?;
+    }
+    let detector = args.model.detector(settings)?;
+    let opts = NodeOptions {
+        ros: settings.ros.clone(),
+        names,
+        master_uri,
+        params: PerceiveParams {
+            lift: settings.lift.clone(),
+            orient: settings.orient.clone(),
+            track: settings.track.clone(),
+            fov: settings.fov.clone(),
+        },
+        frame,
+        depth_scale: settings.lift.depth_scale,
+    };
+    let last = node::run(opts, Box::new(detector), stop, &mut |s| out.record(&serde_json::json!({ "status": s })))?;
+    out.record(&serde_json::json!({ "summary": last }));
+    out.text(summary(&last));
+    Ok(())
+}

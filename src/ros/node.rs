@@ -1,0 +1,729 @@
+//! The live node behind `pepper-kit run`: subscribes to the camera, runs the perception
+//! pipeline on the newest colour/depth pair, and publishes people.
+//!
+//! Three parts run at once. Subscriber tasks (tokio) receive messages and only file them: the
+//! newest few of each stream wait in a [`Pairer`]. One worker thread takes the newest complete
+//! pair whenever it is free, so a slow network skips frames instead of falling behind; drops
+//! are counted. A publisher task sends each frame's messages. The node never exits on bad
+//! input: a malformed message, a missing camera_info or a camera that stops is said once and
+//! waited out. It exits on SIGTERM or SIGINT within a second, and when the master cannot be
+//! reached it retries, saying so once.
+
+use std::collections::{HashMap, HashSet};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use roslibrust::ros1::{NodeHandle, Publisher};
+use serde::Serialize;
+use tokio::sync::mpsc;
+
+use super::image::{stamp_secs, to_depth, to_intrinsics, to_isometry, to_rgb};
+use super::msgs::{geometry_msgs, hri_msgs, people_det_msgs, realsense2_camera, sensor_msgs, tf2_msgs, visualization_msgs};
+use super::names::RosNames;
+use super::publish::{FrameMessages, MarkerStyle, frame_messages};
+use super::settings::{DepthMode, RosSettings};
+use super::sync::Pairer;
+use crate::error::{Error, Result};
+use crate::perception::Person2D;
+use crate::perception::frames::OutputFrame;
+use crate::perception::pipeline::{FrameState, PerceiveParams, Perceiver};
+use crate::perception::register::Registered;
+
+/// Runs the pose network on a colour image.
+pub trait Detect: Send {
+    fn detect(&mut self, image: &image::RgbImage) -> Result<Vec<Person2D>>;
+}
+
+impl Detect for crate::perception::model::Detector {
+    fn detect(&mut self, image: &image::RgbImage) -> Result<Vec<Person2D>> {
+        crate::perception::model::Detector::detect(self, image)
+    }
+}
+
+/// Everything the node needs besides the network.
+#[derive(Clone, Debug)]
+pub struct NodeOptions {
+    pub ros: RosSettings,
+    pub names: RosNames,
+    pub master_uri: String,
+    pub params: PerceiveParams,
+    pub frame: OutputFrame,
+    /// Metres per unit of 16UC1 depth.
+    pub depth_scale: f32,
+}
+
+/// A status line: rates over the last period and totals.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Status {
+    pub uptime_s: f64,
+    /// Messages received per second, colour and depth.
+    pub colour_hz: f64,
+    pub depth_hz: f64,
+    /// Frames processed (published) per second.
+    pub processed_hz: f64,
+    pub frames_processed: u64,
+    /// Frames never processed: superseded while the runtime was busy, or without a partner.
+    pub frames_dropped: u64,
+    /// Messages refused (malformed, wrong encoding, no camera_info yet).
+    pub messages_refused: u64,
+    /// From the later of the pair's arrival to its messages being published, milliseconds.
+    pub latency_ms_mean: Option<f64>,
+    pub latency_ms_max: Option<f64>,
+    /// The network's share of that, milliseconds.
+    pub network_ms_mean: Option<f64>,
+    pub people_tracked: usize,
+    /// The naoqi_driver's topic prefix found on the master, if any.
+    pub naoqi_prefix: Option<String>,
+}
+
+#[derive(Default)]
+struct Counters {
+    colour: AtomicU64,
+    depth: AtomicU64,
+    refused: AtomicU64,
+}
+
+/// A message with the moment it arrived.
+type Arrived<T> = (Instant, T);
+
+#[derive(Default)]
+struct Camera {
+    colour_info: Option<sensor_msgs::CameraInfo>,
+    depth_info: Option<sensor_msgs::CameraInfo>,
+    extrinsics: Option<realsense2_camera::Extrinsics>,
+}
+
+struct Shared {
+    pairer: Mutex<(Pairer<Arrived<sensor_msgs::Image>, Arrived<sensor_msgs::Image>>, Camera)>,
+    ready: Condvar,
+    stop: AtomicBool,
+    counters: Counters,
+}
+
+/// One processed frame, for the publisher task.
+struct Processed {
+    messages: FrameMessages,
+    arrived: Instant,
+    network: Duration,
+    people: usize,
+}
+
+/// Says each kind of problem once, then counts it quietly.
+#[derive(Default)]
+struct Once {
+    said: HashSet<String>,
+}
+
+impl Once {
+    fn warn(&mut self, kind: &str, text: impl std::fmt::Display) {
+        if self.said.insert(kind.to_string()) {
+            tracing::warn!("{text} (said once; counted in the status)");
+        }
+    }
+}
+
+/// The topics of the node, resolved.
+#[derive(Clone, Debug)]
+struct Topics {
+    colour: String,
+    colour_info: String,
+    depth: String,
+    depth_info: String,
+    extrinsics: String,
+    fov: String,
+    tracked: String,
+    bodies: String,
+    tf: String,
+    markers: String,
+    turned_away: String,
+}
+
+impl Topics {
+    fn new(ros: &RosSettings, n: &RosNames) -> Self {
+        Topics {
+            colour: n.resolve(&ros.color_topic),
+            colour_info: n.resolve(&ros.color_info_topic),
+            depth: n.resolve(ros.depth_image_topic()),
+            depth_info: n.resolve(&ros.depth_info_topic),
+            extrinsics: n.resolve(&ros.extrinsics_topic),
+            fov: n.resolve("humans/fov"),
+            tracked: n.resolve("humans/bodies/tracked"),
+            bodies: n.resolve("humans/bodies"),
+            tf: n.resolve("/tf"),
+            markers: n.resolve("~markers"),
+            turned_away: n.resolve("~turned_away"),
+        }
+    }
+}
+
+/// The naoqi_driver's topic prefix among the master's topics: `/naoqi_driver` on recent
+/// drivers, `/pepper_robot` on older launch files; found by its front camera or its sonar.
+pub fn naoqi_prefix<'a>(topics: impl IntoIterator<Item = &'a str>) -> Option<String> {
+    topics.into_iter().find_map(|t| {
+        ["/camera/front/image_raw", "/sonar/front", "/camera/bottom/image_raw"]
+            .iter()
+            .find_map(|suffix| t.strip_suffix(suffix))
+            .filter(|prefix| !prefix.is_empty())
+            .map(str::to_string)
+    })
+}
+
+async fn connect(opts: &NodeOptions, shared: &Shared) -> Option<NodeHandle> {
+    let mut said = false;
+    loop {
+        if shared.stop.load(Ordering::Relaxed) {
+            return None;
+        }
+        match NodeHandle::new(&opts.master_uri, &opts.names.node).await {
+            Ok(nh) => {
+                tracing::info!(master = %opts.master_uri, node = %opts.names.node, "connected to the ROS master");
+                return Some(nh);
+            }
+            Err(e) => {
+                if !said {
+                    tracing::warn!(
+                        "the ROS master at {} does not answer ({e}); retrying every {} s (is roscore running? is ROS_MASTER_URI right?)",
+                        opts.master_uri,
+                        opts.ros.master_retry_s
+                    );
+                    said = true;
+                }
+                let until = Instant::now() + Duration::from_secs_f64(opts.ros.master_retry_s);
+                while Instant::now() < until && !shared.stop.load(Ordering::Relaxed) {
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                }
+            }
+        }
+    }
+}
+
+fn node_error(what: &str, e: impl std::fmt::Display) -> Error {
+    Error::runtime(what.to_string(), e.to_string()).with_hint("check the ROS master and the topic names (`rostopic list`)")
+}
+
+/// The messages a subscriber skipped, from its `Lagged(n)` error (roslibrust does not export
+/// the error type, so it is read from its debug form).
+fn lagged(e: &impl std::fmt::Debug) -> Option<u64> {
+    format!("{e:?}").strip_prefix("Lagged(")?.strip_suffix(')')?.parse().ok()
+}
+
+/// Files every message of a subscription into the shared state with `file`.
+async fn pump<T, F>(mut sub: roslibrust::ros1::Subscriber<T>, topic: String, shared: Arc<Shared>, file: F)
+where
+    T: roslibrust::RosMessageType,
+    F: Fn(&Shared, T) + Send + 'static,
+{
+    let mut once = Once::default();
+    while let Some(next) = sub.next().await {
+        match next {
+            Ok(msg) => file(&shared, msg),
+            Err(e) if lagged(&e).is_some() => {
+                shared.pairer.lock().expect("no thread panics holding the lock").0.dropped += lagged(&e).unwrap_or(0);
+            }
+            Err(e) => {
+                shared.counters.refused.fetch_add(1, Ordering::Relaxed);
+                once.warn("malformed", format!("a malformed message on {topic}: {e}"));
+            }
+        }
+    }
+}
+
+/// Everything the worker thread keeps between frames.
+struct Worker {
+    opts: NodeOptions,
+    topics: Topics,
+    detector: Box<dyn Detect>,
+    perceiver: Option<Perceiver>,
+    once: Once,
+    style: MarkerStyle,
+}
+
+impl Worker {
+    fn refuse(&mut self, shared: &Shared, kind: &str, text: String) {
+        shared.counters.refused.fetch_add(1, Ordering::Relaxed);
+        self.once.warn(kind, text);
+    }
+
+    /// Processes one pair; `None` when it had to be refused (said once).
+    fn process(
+        &mut self,
+        shared: &Shared,
+        colour: &sensor_msgs::Image,
+        depth: &sensor_msgs::Image,
+        camera: &Camera,
+    ) -> Option<(FrameState, FrameMessages, Duration)> {
+        let t = self.topics.clone();
+        let Some(info) = &camera.colour_info else {
+            self.refuse(shared, "no-info", format!("no camera_info on {} yet: frames wait for it", t.colour_info));
+            return None;
+        };
+        let intrinsics = match to_intrinsics(info) {
+            Ok(i) => i,
+            Err(e) => {
+                self.refuse(shared, "bad-info", format!("{}: {e}", t.colour_info));
+                return None;
+            }
+        };
+        if (colour.width, colour.height) != (intrinsics.width, intrinsics.height) {
+            let text = format!(
+                "{} is {}x{} but {} says {}x{}",
+                t.colour, colour.width, colour.height, t.colour_info, intrinsics.width, intrinsics.height
+            );
+            self.refuse(shared, "colour-size", text);
+            return None;
+        }
+        let rgb = match to_rgb(colour) {
+            Ok(i) => i,
+            Err(e) => {
+                self.refuse(shared, "colour", format!("{}: {e}", t.colour));
+                return None;
+            }
+        };
+        let depth_image = match to_depth(depth, self.opts.depth_scale) {
+            Ok(d) => d,
+            Err(e) => {
+                self.refuse(shared, "depth", format!("{}: {e}", t.depth));
+                return None;
+            }
+        };
+        let unaligned = match self.opts.ros.depth_mode {
+            DepthMode::Aligned => {
+                if (depth.width, depth.height) != (colour.width, colour.height) {
+                    let text = format!(
+                        "{} is {}x{} but the colour image is {}x{}: it is not aligned (set ros.depth_mode = \"unaligned\", or launch realsense2_camera with align_depth:=true)",
+                        t.depth, depth.width, depth.height, colour.width, colour.height
+                    );
+                    self.refuse(shared, "depth-size", text);
+                    return None;
+                }
+                None
+            }
+            DepthMode::Unaligned => {
+                let (Some(dinfo), Some(ext)) = (&camera.depth_info, &camera.extrinsics) else {
+                    let text =
+                        format!("unaligned depth needs {} and {} (latched by the driver)", t.depth_info, t.extrinsics);
+                    self.refuse(shared, "no-extrinsics", text);
+                    return None;
+                };
+                match (to_intrinsics(dinfo), to_isometry(ext)) {
+                    (Ok(di), Ok(iso)) if (di.width, di.height) == (depth.width, depth.height) => Some((di, iso)),
+                    (Err(e), _) | (_, Err(e)) => {
+                        self.refuse(shared, "bad-extrinsics", format!("{} / {}: {e}", t.depth_info, t.extrinsics));
+                        return None;
+                    }
+                    (Ok(di), _) => {
+                        let text = format!(
+                            "{} is {}x{} but {} says {}x{}",
+                            t.depth, depth.width, depth.height, t.depth_info, di.width, di.height
+                        );
+                        self.refuse(shared, "depth-size", text);
+                        return None;
+                    }
+                }
+            }
+        };
+        let started = Instant::now();
+        let people = match self.detector.detect(&rgb) {
+            Ok(p) => p,
+            Err(e) => {
+                self.refuse(shared, "detect", format!("the pose network failed: {e}"));
+                return None;
+            }
+        };
+        let network = started.elapsed();
+        let perceiver = match &mut self.perceiver {
+            Some(p) if p.intrinsics == intrinsics => p,
+            slot => slot.insert(Perceiver::new(self.opts.params.clone(), intrinsics, self.opts.frame.clone())),
+        };
+        let stamp = stamp_secs(&colour.header);
+        let name = format!("{}.{:09}", colour.header.stamp.secs as u32, colour.header.stamp.nsecs);
+        let state = match &unaligned {
+            None => perceiver.process_lookup(&name, stamp, &people, &depth_image),
+            Some((di, iso)) => {
+                let lookup = Registered {
+                    depth: &depth_image,
+                    depth_intrinsics: di,
+                    colour_intrinsics: &intrinsics,
+                    depth_to_colour: iso,
+                };
+                perceiver.process_lookup(&name, stamp, &people, &lookup)
+            }
+        };
+        let messages = frame_messages(&state, &colour.header.stamp, (colour.width, colour.height), &self.style);
+        Some((state, messages, network))
+    }
+
+    /// Takes pairs until told to stop.
+    fn run(mut self, shared: Arc<Shared>, out: mpsc::UnboundedSender<Processed>) {
+        let mut last_frame = Instant::now();
+        let mut stopped_said = false;
+        loop {
+            let job = {
+                let mut guard = shared.pairer.lock().expect("no thread panics holding the lock");
+                loop {
+                    if shared.stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    if let Some((_, colour, depth)) = guard.0.take() {
+                        let camera = Camera {
+                            colour_info: guard.1.colour_info.clone(),
+                            depth_info: guard.1.depth_info.clone(),
+                            extrinsics: guard.1.extrinsics.clone(),
+                        };
+                        break Some((colour, depth, camera));
+                    }
+                    let (g, timeout) = shared
+                        .ready
+                        .wait_timeout(guard, Duration::from_millis(100))
+                        .expect("no thread panics holding the lock");
+                    guard = g;
+                    if timeout.timed_out() {
+                        break None;
+                    }
+                }
+            };
+            let Some(((colour_at, colour), (depth_at, depth), camera)) = job else {
+                let quiet = last_frame.elapsed().as_secs_f64();
+                if quiet > self.opts.ros.camera_timeout_s && !stopped_said {
+                    tracing::warn!(
+                        "no colour and depth frames for {quiet:.1} s on {} and {}: is the camera running? (waiting)",
+                        self.topics.colour,
+                        self.topics.depth
+                    );
+                    stopped_said = true;
+                }
+                continue;
+            };
+            if stopped_said {
+                tracing::info!(
+                    "frames are back on {} after {:.1} s",
+                    self.topics.colour,
+                    last_frame.elapsed().as_secs_f64()
+                );
+                stopped_said = false;
+            }
+            last_frame = Instant::now();
+            if let Some((state, messages, network)) = self.process(&shared, &colour, &depth, &camera) {
+                let arrived = colour_at.max(depth_at);
+                let processed = Processed { messages, arrived, network, people: state.people.len() };
+                if out.send(processed).is_err() {
+                    return;
+                }
+            }
+        }
+    }
+}
+
+/// The per-body publishers of one tracked person.
+struct BodyPublishers {
+    skeleton: Publisher<hri_msgs::Skeleton2D>,
+    position: Publisher<geometry_msgs::PointStamped>,
+    last_seen: Instant,
+}
+
+/// Publishes every processed frame; keeps the status figures.
+struct Outputs {
+    nh: NodeHandle,
+    topics: Topics,
+    fov: Publisher<people_det_msgs::HumanDetectionFovArray>,
+    tracked: Publisher<hri_msgs::IdsList>,
+    tf: Publisher<tf2_msgs::TFMessage>,
+    markers: Publisher<visualization_msgs::MarkerArray>,
+    turned_away: Publisher<hri_msgs::IdsList>,
+    bodies: HashMap<String, BodyPublishers>,
+    once: Once,
+}
+
+/// How long a body's topics stay advertised after the person was last seen.
+const BODY_TOPIC_LINGER: Duration = Duration::from_secs(10);
+
+impl Outputs {
+    async fn new(nh: NodeHandle, topics: Topics) -> Result<Self> {
+        let e = |t: &str, err| node_error(&format!("advertising {t}"), err);
+        Ok(Outputs {
+            fov: nh.advertise(&topics.fov, 5, false).await.map_err(|err| e(&topics.fov, err))?,
+            tracked: nh.advertise(&topics.tracked, 5, false).await.map_err(|err| e(&topics.tracked, err))?,
+            tf: nh.advertise(&topics.tf, 20, false).await.map_err(|err| e(&topics.tf, err))?,
+            markers: nh.advertise(&topics.markers, 5, false).await.map_err(|err| e(&topics.markers, err))?,
+            turned_away: nh
+                .advertise(&topics.turned_away, 5, false)
+                .await
+                .map_err(|err| e(&topics.turned_away, err))?,
+            nh,
+            topics,
+            bodies: HashMap::new(),
+            once: Once::default(),
+        })
+    }
+
+    async fn publish(&mut self, m: &FrameMessages) {
+        let results = [
+            ("fov", self.fov.publish(&m.fov).await.err()),
+            ("tracked", self.tracked.publish(&m.tracked).await.err()),
+            ("markers", self.markers.publish(&m.markers).await.err()),
+            ("turned_away", self.turned_away.publish(&m.turned_away).await.err()),
+        ];
+        for (what, err) in results {
+            if let Some(e) = err {
+                self.once.warn(what, format!("publishing {what} failed: {e}"));
+            }
+        }
+        if !m.tf.transforms.is_empty()
+            && let Err(e) = self.tf.publish(&m.tf).await
+        {
+            self.once.warn("tf", format!("publishing {} failed: {e}", self.topics.tf));
+        }
+        let now = Instant::now();
+        for (id, skeleton, position) in &m.bodies {
+            if !self.bodies.contains_key(id) {
+                let base = format!("{}/{id}", self.topics.bodies);
+                let skeleton = self.nh.advertise(&format!("{base}/skeleton2d"), 5, false).await;
+                let position = self.nh.advertise(&format!("{base}/position"), 5, false).await;
+                match (skeleton, position) {
+                    (Ok(skeleton), Ok(position)) => {
+                        self.bodies.insert(id.clone(), BodyPublishers { skeleton, position, last_seen: now });
+                    }
+                    (Err(e), _) | (_, Err(e)) => {
+                        self.once.warn("body", format!("advertising {base}/... failed: {e}"));
+                        continue;
+                    }
+                }
+            }
+            let body = self.bodies.get_mut(id).expect("inserted above");
+            body.last_seen = now;
+            let _ = body.skeleton.publish(skeleton).await;
+            let _ = body.position.publish(position).await;
+        }
+        self.bodies.retain(|_, b| now.duration_since(b.last_seen) < BODY_TOPIC_LINGER);
+    }
+}
+
+#[derive(Default)]
+struct Window {
+    processed: u64,
+    latency_ms: Vec<f64>,
+    network_ms: Vec<f64>,
+    people: usize,
+}
+
+fn mean(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// Runs the node until `stop` is set (by SIGTERM or SIGINT in the CLI). `on_status` is called
+/// every status period, and once more at the end with the totals.
+pub fn run(
+    opts: NodeOptions,
+    detector: Box<dyn Detect>,
+    stop: Arc<AtomicBool>,
+    on_status: &mut dyn FnMut(&Status),
+) -> Result<Status> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| Error::runtime("starting the ROS node's runtime", e.to_string()))?;
+    let result = runtime.block_on(run_async(opts, detector, stop, on_status));
+    runtime.shutdown_timeout(Duration::from_millis(300));
+    result
+}
+
+async fn run_async(
+    opts: NodeOptions,
+    detector: Box<dyn Detect>,
+    stop: Arc<AtomicBool>,
+    on_status: &mut dyn FnMut(&Status),
+) -> Result<Status> {
+    let started = Instant::now();
+    let shared = Arc::new(Shared {
+        pairer: Mutex::new((Pairer::new(opts.ros.sync_slop_s, 4), Camera::default())),
+        ready: Condvar::new(),
+        stop: AtomicBool::new(false),
+        counters: Counters::default(),
+    });
+    // The stop flag of the CLI, mirrored into the shared state by the main loop below.
+    let stopping = || stop.load(Ordering::Relaxed);
+    let watcher = {
+        let (stop, shared) = (stop.clone(), shared.clone());
+        tokio::spawn(async move {
+            while !stop.load(Ordering::Relaxed) {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+            shared.stop.store(true, Ordering::Relaxed);
+            shared.ready.notify_all();
+        })
+    };
+    let Some(nh) = connect(&opts, &shared).await else {
+        return Ok(Status::default());
+    };
+    let topics = Topics::new(&opts.ros, &opts.names);
+    let naoqi = match roslibrust::GraphProvider::list_topics(&nh).await {
+        Ok(list) => naoqi_prefix(list.iter().map(|t| t.name.as_str())),
+        Err(_) => None,
+    };
+    if let Some(p) = &naoqi {
+        tracing::info!("naoqi_driver publishes under {p}");
+    }
+
+    // Subscriptions: the images keep few messages (the pairer holds the rest); the
+    // calibration topics are latched by the driver.
+    let sub_err = |t: &str, e| node_error(&format!("subscribing to {t}"), e);
+    let colour = nh.subscribe::<sensor_msgs::Image>(&topics.colour, 2).await.map_err(|e| sub_err(&topics.colour, e))?;
+    let depth = nh.subscribe::<sensor_msgs::Image>(&topics.depth, 2).await.map_err(|e| sub_err(&topics.depth, e))?;
+    let colour_info = nh
+        .subscribe::<sensor_msgs::CameraInfo>(&topics.colour_info, 1)
+        .await
+        .map_err(|e| sub_err(&topics.colour_info, e))?;
+    let mut tasks = vec![
+        tokio::spawn(pump(colour, topics.colour.clone(), shared.clone(), |s: &Shared, m: sensor_msgs::Image| {
+            s.counters.colour.fetch_add(1, Ordering::Relaxed);
+            s.pairer.lock().expect("no panics holding the lock").0.push_colour(stamp_secs(&m.header), (Instant::now(), m));
+            s.ready.notify_one();
+        })),
+        tokio::spawn(pump(depth, topics.depth.clone(), shared.clone(), |s: &Shared, m: sensor_msgs::Image| {
+            s.counters.depth.fetch_add(1, Ordering::Relaxed);
+            s.pairer.lock().expect("no panics holding the lock").0.push_depth(stamp_secs(&m.header), (Instant::now(), m));
+            s.ready.notify_one();
+        })),
+        tokio::spawn(pump(colour_info, topics.colour_info.clone(), shared.clone(), |s: &Shared, m| {
+            s.pairer.lock().expect("no panics holding the lock").1.colour_info = Some(m);
+        })),
+    ];
+    if opts.ros.depth_mode == DepthMode::Unaligned {
+        let info = nh
+            .subscribe::<sensor_msgs::CameraInfo>(&topics.depth_info, 1)
+            .await
+            .map_err(|e| sub_err(&topics.depth_info, e))?;
+        let ext = nh
+            .subscribe::<realsense2_camera::Extrinsics>(&topics.extrinsics, 1)
+            .await
+            .map_err(|e| sub_err(&topics.extrinsics, e))?;
+        tasks.push(tokio::spawn(pump(info, topics.depth_info.clone(), shared.clone(), |s: &Shared, m| {
+            s.pairer.lock().expect("no panics holding the lock").1.depth_info = Some(m);
+        })));
+        tasks.push(tokio::spawn(pump(ext, topics.extrinsics.clone(), shared.clone(), |s: &Shared, m| {
+            s.pairer.lock().expect("no panics holding the lock").1.extrinsics = Some(m);
+        })));
+    }
+    let mut outputs = Outputs::new(nh.clone(), topics.clone()).await?;
+    tracing::info!(
+        "listening on {} and {} ({:?} depth); publishing {}, {}, {}, {}",
+        topics.colour,
+        topics.depth,
+        opts.ros.depth_mode,
+        topics.fov,
+        topics.tracked,
+        topics.markers,
+        topics.tf
+    );
+
+    let (tx, mut rx) = mpsc::unbounded_channel::<Processed>();
+    let style = MarkerStyle {
+        arrow_length_m: opts.ros.marker_arrow_m,
+        fov_radius_m: opts.ros.marker_fov_radius_m,
+        fov_deg: opts.params.fov.fov_deg,
+    };
+    let worker = Worker { opts: opts.clone(), topics: topics.clone(), detector, perceiver: None, once: Once::default(), style };
+    let worker_shared = shared.clone();
+    let worker_thread = std::thread::Builder::new()
+        .name("perception".into())
+        .spawn(move || worker.run(worker_shared, tx))
+        .map_err(|e| Error::runtime("starting the perception thread", e.to_string()))?;
+
+    let period = Duration::from_secs_f64(opts.ros.status_period_s);
+    let mut next_status = Instant::now() + period;
+    let mut window = Window::default();
+    let mut totals = Status { naoqi_prefix: naoqi.clone(), ..Status::default() };
+    let (mut last_colour, mut last_depth, mut last_at) = (0u64, 0u64, Instant::now());
+    let mut all_latency: Vec<f64> = Vec::new();
+    let mut all_network: Vec<f64> = Vec::new();
+    let mut status_of = |window: &mut Window, totals: &mut Status, final_line: bool| {
+        let c = shared.counters.colour.load(Ordering::Relaxed);
+        let d = shared.counters.depth.load(Ordering::Relaxed);
+        let dt = last_at.elapsed().as_secs_f64().max(1e-6);
+        let dropped = shared.pairer.lock().expect("no panics holding the lock").0.dropped;
+        totals.frames_processed += window.processed;
+        all_latency.extend(&window.latency_ms);
+        all_network.extend(&window.network_ms);
+        let (lat, net) = if final_line { (&all_latency, &all_network) } else { (&window.latency_ms, &window.network_ms) };
+        let status = Status {
+            uptime_s: started.elapsed().as_secs_f64(),
+            colour_hz: if final_line { c as f64 / started.elapsed().as_secs_f64() } else { (c - last_colour) as f64 / dt },
+            depth_hz: if final_line { d as f64 / started.elapsed().as_secs_f64() } else { (d - last_depth) as f64 / dt },
+            processed_hz: if final_line {
+                totals.frames_processed as f64 / started.elapsed().as_secs_f64()
+            } else {
+                window.processed as f64 / dt
+            },
+            frames_processed: totals.frames_processed,
+            frames_dropped: dropped,
+            messages_refused: shared.counters.refused.load(Ordering::Relaxed),
+            latency_ms_mean: mean(lat),
+            latency_ms_max: lat.iter().copied().reduce(f64::max),
+            network_ms_mean: mean(net),
+            people_tracked: window.people,
+            naoqi_prefix: naoqi.clone(),
+        };
+        (last_colour, last_depth, last_at) = (c, d, Instant::now());
+        let people = window.people;
+        *window = Window { people, ..Window::default() };
+        status
+    };
+    while !stopping() {
+        match tokio::time::timeout(Duration::from_millis(50), rx.recv()).await {
+            Ok(Some(p)) => {
+                outputs.publish(&p.messages).await;
+                window.processed += 1;
+                window.latency_ms.push(p.arrived.elapsed().as_secs_f64() * 1e3);
+                window.network_ms.push(p.network.as_secs_f64() * 1e3);
+                window.people = p.people;
+            }
+            Ok(None) => break,
+            Err(_) => {}
+        }
+        if Instant::now() >= next_status {
+            next_status += period;
+            let s = status_of(&mut window, &mut totals, false);
+            tracing::info!(
+                "in {:.1}/{:.1} Hz (colour/depth), processed {:.1} Hz, {} dropped, {} refused, latency {} ms (network {} ms), {} tracked",
+                s.colour_hz,
+                s.depth_hz,
+                s.processed_hz,
+                s.frames_dropped,
+                s.messages_refused,
+                s.latency_ms_mean.map_or("-".into(), |v| format!("{v:.1}")),
+                s.network_ms_mean.map_or("-".into(), |v| format!("{v:.1}")),
+                s.people_tracked
+            );
+            on_status(&s);
+        }
+    }
+    tracing::info!("stopping");
+    shared.stop.store(true, Ordering::Relaxed);
+    shared.ready.notify_all();
+    let _ = tokio::task::spawn_blocking(move || worker_thread.join()).await;
+    for t in tasks {
+        t.abort();
+    }
+    watcher.abort();
+    let last = status_of(&mut window, &mut totals, true);
+    drop(outputs);
+    drop(nh);
+    Ok(last)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_naoqi_prefix_is_found_not_assumed() {
+        let new = ["/rosout", "/naoqi_driver/camera/front/image_raw", "/joint_states"];
+        let old = ["/pepper_robot/sonar/front", "/tf"];
+        assert_eq!(naoqi_prefix(new).as_deref(), Some("/naoqi_driver"));
+        assert_eq!(naoqi_prefix(old).as_deref(), Some("/pepper_robot"));
+        // The RealSense's own topics are not the robot's.
+        assert_eq!(naoqi_prefix(["/camera/color/image_raw", "/camera/depth/image_rect_raw"]), None);
+    }
+}
