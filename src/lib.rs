@@ -9,8 +9,10 @@
 //! - [`bom`], [`cad`], [`battery`]: the bill of materials, the printable parts, the battery budget;
 //! - [`flash`]: flashing the Jetson (SD-card images, the L4T BSP in recovery mode);
 //! - [`remote`]: targets (local, SSH), sudo, facts; [`provision`]: the Jetson's provisioning steps;
+//! - [`bag`]: ROS1 bag files (format 2.0): reading, writing, `rosbag info`;
 //! - [`cli`]: the command line.
 
+pub mod bag;
 pub mod battery;
 pub mod bom;
 pub mod cad;
