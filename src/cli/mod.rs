@@ -4,6 +4,7 @@
 //! error, 3 environment or runtime failure). With `--json`, results are JSON lines on stdout
 //! and a failure is also reported there as `{"error": ..., "hint": ..., "exit_code": ...}`.
 
+mod bag_cmd;
 mod battery_cmd;
 mod bom_cmd;
 mod cad_cmd;
@@ -82,6 +83,9 @@ pub enum Commands {
     Facts(facts_cmd::FactsArgs),
     /// Provision Jetsons over SSH, idempotently (--check for a dry run).
     Provision(provision_cmd::ProvisionArgs),
+    /// ROS1 bag files: summarise one.
+    #[command(subcommand)]
+    Bag(bag_cmd::BagCommand),
 }
 
 /// Options of every command that runs the pose model.
@@ -179,6 +183,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Commands::Flash(cmd) => flash_cmd::run(cmd, &settings, &out),
         Commands::Facts(args) => facts_cmd::run(args, &settings, &out),
         Commands::Provision(args) => provision_cmd::run(args, &settings, &out),
+        Commands::Bag(cmd) => bag_cmd::run(cmd, &out),
     }
 }
 

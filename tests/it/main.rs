@@ -1,7 +1,9 @@
 //! pepper-kit's integration tests, one binary, one module per area: the real ONNX Runtime with
 //! the real pose model, the command line as a user runs it, the perception stages on simulated
-//! RGB-D scenes, and the kit (BOM, CAD checked by admesh and prusa-slicer, battery budget).
+//! RGB-D scenes, ROS1 bags against ROS's rosbag, and the kit (BOM, CAD checked by admesh and
+//! prusa-slicer, battery budget).
 
+mod bag;
 mod battery;
 mod bom;
 mod cad;
