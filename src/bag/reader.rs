@@ -62,7 +62,6 @@ struct Source<'p> {
 }
 
 impl Source<'_> {
-
     fn read_at(&mut self, pos: u64, buf: &mut [u8]) -> Result<(), String> {
         self.file.seek(SeekFrom::Start(pos)).map_err(|e| format!("cannot seek to byte {pos}: {e}"))?;
         self.file.read_exact(buf).map_err(|e| format!("cannot read {} bytes at byte {pos}: {e}", buf.len()))
@@ -93,7 +92,10 @@ impl Source<'_> {
         let dlen = self.u32_at(hpos + hlen, "data length")? as u64;
         let dpos = hpos + hlen + 4;
         if dlen > self.size - dpos {
-            return Err(format!("its data length {dlen} runs past the end of the file ({} bytes left)", self.size - dpos));
+            return Err(format!(
+                "its data length {dlen} runs past the end of the file ({} bytes left)",
+                self.size - dpos
+            ));
         }
         let mut data = Vec::new();
         if with_data {
@@ -164,7 +166,9 @@ impl Bag {
             let r = src.expect(pos, record::OP_CHUNK_INFO, true)?;
             let info = chunk_info(&r).map_err(|p| src.bad(&what, p))?;
             if let Some((id, _)) = info.counts.iter().find(|(id, _)| !by_id.contains_key(id)) {
-                return Err(src.bad(&what, format!("it counts messages of connection {id}, which the index does not list")));
+                return Err(
+                    src.bad(&what, format!("it counts messages of connection {id}, which the index does not list"))
+                );
             }
             if info.pos < head.next || info.pos >= index_pos {
                 return Err(src.bad(&what, format!("its chunk_pos {} is outside the chunk area", info.pos)));
@@ -232,7 +236,8 @@ impl Bag {
         let mut out = Vec::new();
         let mut at = 0usize;
         while at < data.len() {
-            let rec = record::record_at(&data, at).map_err(|p| src.bad(format!("the record at offset {at} of {what}"), p))?;
+            let rec =
+                record::record_at(&data, at).map_err(|p| src.bad(format!("the record at offset {at} of {what}"), p))?;
             let op = rec.header.op().map_err(|p| src.bad(format!("the record at offset {at} of {what}"), p))?;
             match op {
                 record::OP_CONNECTION => {}
@@ -277,8 +282,11 @@ fn check_magic(src: &mut Source) -> Result<()> {
     }
     if head.starts_with(b"#ROSBAG V") {
         let version: String = String::from_utf8_lossy(&head[9..]).chars().take_while(|c| *c != '\n').collect();
-        return Err(Error::input(src.path, format!("this is a ROS bag of format {version}; pepper-kit reads format 2.0"))
-            .with_hint(HINT_FORMAT));
+        return Err(Error::input(
+            src.path,
+            format!("this is a ROS bag of format {version}; pepper-kit reads format 2.0"),
+        )
+        .with_hint(HINT_FORMAT));
     }
     Err(Error::input(src.path, "not a ROS bag: the file does not start with `#ROSBAG V2.0`").with_hint(HINT_FORMAT))
 }
@@ -330,7 +338,10 @@ fn decompress(compression: &str, data: &[u8], size: u32) -> Result<Vec<u8>, (Str
     let limited = |mut r: Box<dyn Read + '_>| -> Result<Vec<u8>, (String, Option<String>)> {
         // Grow with what really comes out, never trusting the declared size for the allocation.
         let mut out = Vec::with_capacity(size.min(16 << 20));
-        (&mut r).take(size as u64 + 1).read_to_end(&mut out).map_err(|e| (format!("it does not decompress: {e}"), None))?;
+        (&mut r)
+            .take(size as u64 + 1)
+            .read_to_end(&mut out)
+            .map_err(|e| (format!("it does not decompress: {e}"), None))?;
         Ok(out)
     };
     let out = match compression {
@@ -350,7 +361,10 @@ fn decompress(compression: &str, data: &[u8], size: u32) -> Result<Vec<u8>, (Str
     };
     if out.len() != size {
         let more = if out.len() > size { "more than" } else { "only" };
-        return Err((format!("it decompresses to {more} {} bytes, its header says {size}", out.len().min(size + 1)), None));
+        return Err((
+            format!("it decompresses to {more} {} bytes, its header says {size}", out.len().min(size + 1)),
+            None,
+        ));
     }
     Ok(out)
 }

@@ -113,10 +113,7 @@ pub fn read_u32(buf: &[u8], pos: usize) -> Option<u32> {
 
 /// A ROS time from its 8 bytes (seconds then nanoseconds).
 pub fn time_from(b: &[u8; 8]) -> Time {
-    Time {
-        secs: u32::from_le_bytes([b[0], b[1], b[2], b[3]]),
-        nsecs: u32::from_le_bytes([b[4], b[5], b[6], b[7]]),
-    }
+    Time { secs: u32::from_le_bytes([b[0], b[1], b[2], b[3]]), nsecs: u32::from_le_bytes([b[4], b[5], b[6], b[7]]) }
 }
 
 /// One record inside a buffer (a decompressed chunk).

@@ -72,7 +72,12 @@ pub fn info(bag: &Bag) -> BagInfo {
         let entry = match compression.iter_mut().find(|x| x.name == c.compression) {
             Some(x) => x,
             None => {
-                compression.push(CompressionInfo { name: c.compression.clone(), chunks: 0, compressed: 0, uncompressed: 0 });
+                compression.push(CompressionInfo {
+                    name: c.compression.clone(),
+                    chunks: 0,
+                    compressed: 0,
+                    uncompressed: 0,
+                });
                 compression.last_mut().expect("just pushed")
             }
         };

@@ -262,5 +262,8 @@ fn connection_record(c: &Connection) -> Vec<u8> {
         fields.push(("latching", b"1"));
     }
     let data = header_bytes(&fields);
-    record_bytes(&[("op", &[record::OP_CONNECTION]), ("topic", c.topic.as_bytes()), ("conn", &c.id.to_le_bytes())], &data)
+    record_bytes(
+        &[("op", &[record::OP_CONNECTION]), ("topic", c.topic.as_bytes()), ("conn", &c.id.to_le_bytes())],
+        &data,
+    )
 }

@@ -220,7 +220,13 @@ fn bag_info_command_prints_a_table_and_json() {
 
 /// Offsets of the length fields of the records (and header fields) in `buf` from `pos`, the
 /// record starts, and the data ranges of chunk records.
-fn layout(buf: &[u8], mut pos: usize, lens: &mut Vec<usize>, starts: &mut Vec<usize>, chunks: &mut Vec<(usize, usize)>) {
+fn layout(
+    buf: &[u8],
+    mut pos: usize,
+    lens: &mut Vec<usize>,
+    starts: &mut Vec<usize>,
+    chunks: &mut Vec<(usize, usize)>,
+) {
     let u32_at = |p: usize| buf.get(p..p + 4).map(|b| u32::from_le_bytes(b.try_into().unwrap()) as usize);
     while let Some(hlen) = u32_at(pos) {
         starts.push(pos);
@@ -266,7 +272,7 @@ fn bag_reader_survives_fuzzed_bags() {
     let path = dir().join("fuzzed.bag");
     let name = path.display().to_string();
     let mut rng = StdRng::seed_from_u64(0x0b16_ba95);
-    let (max_runs, budget) = (4000usize, Duration::from_secs(15));
+    let (max_runs, budget) = (8000usize, Duration::from_secs(15));
     let started = Instant::now();
     let (mut runs, mut opened, mut read_all, mut panics) = (0usize, 0usize, 0usize, Vec::new());
     while runs < max_runs && started.elapsed() < budget {
