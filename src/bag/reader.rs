@@ -228,7 +228,10 @@ impl Bag {
     fn load_chunk(&self, file: &mut File, chunk: &ChunkInfo, wanted: Option<&HashSet<u32>>) -> Result<Vec<RawMessage>> {
         let mut src = Source { path: &self.path, file, size: self.size };
         let r = src.expect(chunk.pos, record::OP_CHUNK, true)?;
-        let what = format!("the {} chunk at byte {}", chunk.compression, chunk.pos);
+        let mut topics: Vec<&str> =
+            chunk.counts.iter().filter_map(|(id, _)| self.connection(*id)).map(|c| c.topic.as_str()).collect();
+        topics.dedup();
+        let what = format!("the {} chunk at byte {} (topics {})", chunk.compression, chunk.pos, topics.join(", "));
         let data = decompress(&chunk.compression, &r.data, chunk.uncompressed_size).map_err(|(p, hint)| {
             let e = src.bad(&what, p);
             if let Some(h) = hint { e.with_hint(h) } else { e }

@@ -67,7 +67,7 @@ impl BagWriter {
             chunk_threshold: CHUNK_THRESHOLD,
         };
         w.put(record::MAGIC)?;
-        let header = w.bag_header(0)?;
+        let header = w.bag_header(0);
         w.put(&header)?;
         Ok(w)
     }
@@ -169,20 +169,25 @@ impl BagWriter {
         for rec in infos {
             self.put(&rec)?;
         }
-        let header = self.bag_header(index_pos)?;
-        let tmp = self.tmp.clone();
+        let header = self.bag_header(index_pos);
         let mut file = self.file.take().ok_or_else(|| Error::runtime("bag writer", "already finished"))?;
-        let io = |e| Error::io(&tmp, e);
-        file.seek(SeekFrom::Start(record::MAGIC.len() as u64)).map_err(io)?;
-        file.write_all(&header).map_err(io)?;
-        let file = file.into_inner().map_err(|e| io(e.into_error()))?;
-        file.sync_all().map_err(io)?;
-        drop(file);
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
+        let done = (|| {
+            let io = |e| Error::io(&self.tmp, e);
+            file.seek(SeekFrom::Start(record::MAGIC.len() as u64)).map_err(io)?;
+            file.write_all(&header).map_err(io)?;
+            let file = file.into_inner().map_err(|e| io(e.into_error()))?;
+            file.sync_all().map_err(io)?;
+            drop(file);
+            std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))
+        })();
+        if let Err(e) = done {
+            let _ = std::fs::remove_file(&self.tmp);
+            return Err(e);
+        }
         Ok(self.path.clone())
     }
 
-    fn bag_header(&self, index_pos: u64) -> Result<Vec<u8>> {
+    fn bag_header(&self, index_pos: u64) -> Vec<u8> {
         let header = header_bytes(&[
             ("op", &[record::OP_BAG_HEADER]),
             ("index_pos", &index_pos.to_le_bytes()),
@@ -195,7 +200,7 @@ impl BagWriter {
         out.extend_from_slice(&header);
         out.extend_from_slice(&(padding.len() as u32).to_le_bytes());
         out.extend_from_slice(&padding);
-        Ok(out)
+        out
     }
 
     fn put(&mut self, bytes: &[u8]) -> Result<()> {
