@@ -232,7 +232,7 @@ impl Bag {
             chunk.counts.iter().filter_map(|(id, _)| self.connection(*id)).map(|c| c.topic.as_str()).collect();
         topics.dedup();
         let what = format!("the {} chunk at byte {} (topics {})", chunk.compression, chunk.pos, topics.join(", "));
-        let data = decompress(&chunk.compression, &r.data, chunk.uncompressed_size).map_err(|(p, hint)| {
+        let data = decompress(&chunk.compression, r.data, chunk.uncompressed_size).map_err(|(p, hint)| {
             let e = src.bad(&what, p);
             if let Some(h) = hint { e.with_hint(h) } else { e }
         })?;
@@ -336,7 +336,7 @@ fn chunk_info(r: &FileRecord) -> Result<ChunkInfo, String> {
 }
 
 /// Decompresses a chunk to exactly `size` bytes; on failure, the problem and maybe a hint.
-fn decompress(compression: &str, data: &[u8], size: u32) -> Result<Vec<u8>, (String, Option<String>)> {
+fn decompress(compression: &str, data: Vec<u8>, size: u32) -> Result<Vec<u8>, (String, Option<String>)> {
     let size = size as usize;
     let limited = |mut r: Box<dyn Read + '_>| -> Result<Vec<u8>, (String, Option<String>)> {
         // Grow with what really comes out, never trusting the declared size for the allocation.
@@ -348,9 +348,9 @@ fn decompress(compression: &str, data: &[u8], size: u32) -> Result<Vec<u8>, (Str
         Ok(out)
     };
     let out = match compression {
-        "none" => data.to_vec(),
-        "bz2" => limited(Box::new(bzip2::read::BzDecoder::new(data)))?,
-        "lz4" => limited(Box::new(lz4_flex::frame::FrameDecoder::new(data)))?,
+        "none" => data,
+        "bz2" => limited(Box::new(bzip2::read::BzDecoder::new(data.as_slice())))?,
+        "lz4" => limited(Box::new(lz4_flex::frame::FrameDecoder::new(data.as_slice())))?,
         other => {
             return Err((
                 format!("its compression '{}' is unknown", other.escape_debug()),

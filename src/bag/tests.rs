@@ -100,3 +100,18 @@ fn bag_writer_dropped_unfinished_leaves_nothing() {
     drop(w);
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
+
+#[test]
+fn bag_writer_empty_bag_reads_back_empty() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("empty.bag");
+    let mut w = BagWriter::create(&path).unwrap();
+    w.add_connection("/a", "std_msgs/String", "992ce8a1687cec8c8bd883ec73ca41d1", "string data\n");
+    w.finish().unwrap();
+    let bag = Bag::open(&path).unwrap();
+    assert_eq!((bag.connections().len(), bag.chunks().len()), (1, 0));
+    assert_eq!(bag.messages(&[]).count(), 0);
+    let i = info(&bag);
+    assert_eq!((i.messages, i.start, i.duration), (0, None, 0.0));
+    assert_eq!(i.topics[0].messages, 0);
+}
