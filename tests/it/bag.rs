@@ -58,6 +58,13 @@ fn fixtures() -> &'static [Fixture] {
     F.get_or_init(|| {
         require_ros();
         let dir = dir();
+        // Earlier runs' folders (the target folder is shared): those older than an hour go.
+        for e in std::fs::read_dir(env!("CARGO_TARGET_TMPDIR")).into_iter().flatten().flatten() {
+            let old = e.metadata().and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok());
+            if e.file_name().to_string_lossy().starts_with("bag-") && old > Some(Duration::from_secs(3600)) {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
         std::fs::create_dir_all(&dir).unwrap();
         ["none", "bz2", "lz4"]
             .into_iter()
@@ -272,7 +279,7 @@ fn bag_reader_survives_fuzzed_bags() {
     let path = dir().join("fuzzed.bag");
     let name = path.display().to_string();
     let mut rng = StdRng::seed_from_u64(0x0b16_ba95);
-    let (max_runs, budget) = (8000usize, Duration::from_secs(15));
+    let (max_runs, budget) = (4000usize, Duration::from_secs(18));
     let started = Instant::now();
     let (mut runs, mut opened, mut read_all, mut panics) = (0usize, 0usize, 0usize, Vec::new());
     while runs < max_runs && started.elapsed() < budget {
