@@ -10,8 +10,10 @@
 //! - [`flash`]: flashing the Jetson (SD-card images, the L4T BSP in recovery mode);
 //! - [`remote`]: targets (local, SSH), sudo, facts; [`provision`]: the Jetson's provisioning steps;
 //! - [`ros`]: the live ROS node and its messages;
+//! - [`bag`]: ROS1 bag files (format 2.0): reading, writing, `rosbag info`;
 //! - [`cli`]: the command line.
 
+pub mod bag;
 pub mod battery;
 pub mod bom;
 pub mod cad;
