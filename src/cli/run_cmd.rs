@@ -57,7 +57,8 @@ pub fn run(args: RunArgs, settings: &mut Settings, out: &Output) -> Result<()> {
         settings.lift.depth_scale = s;
     }
     settings.validate().map_err(Error::usage)?;
-    let names = RosNames::from_args(&args.ros_args, std::env::var("ROS_NAMESPACE").ok().as_deref(), &settings.ros.node_name)?;
+    let names =
+        RosNames::from_args(&args.ros_args, std::env::var("ROS_NAMESPACE").ok().as_deref(), &settings.ros.node_name)?;
     // `__ip:=` and `__hostname:=` win over the environment, as in rospy and roscpp. Set
     // before any thread starts (ONNX Runtime's included).
     // SAFETY: the process is still single-threaded here.

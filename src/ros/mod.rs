@@ -7,10 +7,11 @@
 //! - [`publish`]: the output messages of one frame (people_det_msgs, ROS4HRI, TF, markers);
 //! - [`node`]: the live node (`pepper-kit run`).
 
+pub mod frame;
 pub mod image;
 pub mod msgs;
 pub mod names;
-pub mod publish;
-pub mod sync;
-pub mod settings;
 pub mod node;
+pub mod publish;
+pub mod settings;
+pub mod sync;

@@ -18,28 +18,18 @@ use roslibrust::ros1::{NodeHandle, Publisher};
 use serde::Serialize;
 use tokio::sync::mpsc;
 
-use super::image::{stamp_secs, to_depth, to_intrinsics, to_isometry, to_rgb};
-use super::msgs::{geometry_msgs, hri_msgs, people_det_msgs, realsense2_camera, sensor_msgs, tf2_msgs, visualization_msgs};
+use super::frame::{Camera, Detect, FrameProcessor, InputTopics};
+use super::image::stamp_secs;
+use super::msgs::{
+    geometry_msgs, hri_msgs, people_det_msgs, realsense2_camera, sensor_msgs, tf2_msgs, visualization_msgs,
+};
 use super::names::RosNames;
-use super::publish::{FrameMessages, MarkerStyle, frame_messages};
+use super::publish::{FrameMessages, MarkerStyle};
 use super::settings::{DepthMode, RosSettings};
 use super::sync::Pairer;
 use crate::error::{Error, Result};
-use crate::perception::Person2D;
 use crate::perception::frames::OutputFrame;
-use crate::perception::pipeline::{FrameState, PerceiveParams, Perceiver};
-use crate::perception::register::Registered;
-
-/// Runs the pose network on a colour image.
-pub trait Detect: Send {
-    fn detect(&mut self, image: &image::RgbImage) -> Result<Vec<Person2D>>;
-}
-
-impl Detect for crate::perception::model::Detector {
-    fn detect(&mut self, image: &image::RgbImage) -> Result<Vec<Person2D>> {
-        crate::perception::model::Detector::detect(self, image)
-    }
-}
+use crate::perception::pipeline::PerceiveParams;
 
 /// Everything the node needs besides the network.
 #[derive(Clone, Debug)]
@@ -87,22 +77,18 @@ struct Counters {
 /// A message with the moment it arrived.
 type Arrived<T> = (Instant, T);
 
-#[derive(Default)]
-struct Camera {
-    colour_info: Option<sensor_msgs::CameraInfo>,
-    depth_info: Option<sensor_msgs::CameraInfo>,
-    extrinsics: Option<realsense2_camera::Extrinsics>,
-}
+/// The frames waiting to be paired, and the latest calibration.
+type Inbox = (Pairer<Arrived<sensor_msgs::Image>, Arrived<sensor_msgs::Image>>, Camera);
 
 struct Shared {
-    pairer: Mutex<(Pairer<Arrived<sensor_msgs::Image>, Arrived<sensor_msgs::Image>>, Camera)>,
+    pairer: Mutex<Inbox>,
     ready: Condvar,
     stop: AtomicBool,
     counters: Counters,
 }
 
 /// One processed frame, for the publisher task.
-struct Processed {
+struct Published {
     messages: FrameMessages,
     arrived: Instant,
     network: Duration,
@@ -126,11 +112,7 @@ impl Once {
 /// The topics of the node, resolved.
 #[derive(Clone, Debug)]
 struct Topics {
-    colour: String,
-    colour_info: String,
-    depth: String,
-    depth_info: String,
-    extrinsics: String,
+    input: InputTopics,
     fov: String,
     tracked: String,
     bodies: String,
@@ -142,11 +124,7 @@ struct Topics {
 impl Topics {
     fn new(ros: &RosSettings, n: &RosNames) -> Self {
         Topics {
-            colour: n.resolve(&ros.color_topic),
-            colour_info: n.resolve(&ros.color_info_topic),
-            depth: n.resolve(ros.depth_image_topic()),
-            depth_info: n.resolve(&ros.depth_info_topic),
-            extrinsics: n.resolve(&ros.extrinsics_topic),
+            input: input_topics(ros, n),
             fov: n.resolve("humans/fov"),
             tracked: n.resolve("humans/bodies/tracked"),
             bodies: n.resolve("humans/bodies"),
@@ -154,6 +132,17 @@ impl Topics {
             markers: n.resolve("~markers"),
             turned_away: n.resolve("~turned_away"),
         }
+    }
+}
+
+/// The input topics of the settings, resolved and remapped.
+pub fn input_topics(ros: &RosSettings, n: &RosNames) -> InputTopics {
+    InputTopics {
+        colour: n.resolve(&ros.color_topic),
+        colour_info: n.resolve(&ros.color_info_topic),
+        depth: n.resolve(ros.depth_image_topic()),
+        depth_info: n.resolve(&ros.depth_info_topic),
+        extrinsics: n.resolve(&ros.extrinsics_topic),
     }
 }
 
@@ -199,7 +188,8 @@ async fn connect(opts: &NodeOptions, shared: &Shared) -> Option<NodeHandle> {
 }
 
 fn node_error(what: &str, e: impl std::fmt::Display) -> Error {
-    Error::runtime(what.to_string(), e.to_string()).with_hint("check the ROS master and the topic names (`rostopic list`)")
+    Error::runtime(what.to_string(), e.to_string())
+        .with_hint("check the ROS master and the topic names (`rostopic list`)")
 }
 
 /// The messages a subscriber skipped, from its `Lagged(n)` error (roslibrust does not export
@@ -231,131 +221,15 @@ where
 
 /// Everything the worker thread keeps between frames.
 struct Worker {
-    opts: NodeOptions,
+    frames: FrameProcessor,
     topics: Topics,
-    detector: Box<dyn Detect>,
-    perceiver: Option<Perceiver>,
+    camera_timeout_s: f64,
     once: Once,
-    style: MarkerStyle,
 }
 
 impl Worker {
-    fn refuse(&mut self, shared: &Shared, kind: &str, text: String) {
-        shared.counters.refused.fetch_add(1, Ordering::Relaxed);
-        self.once.warn(kind, text);
-    }
-
-    /// Processes one pair; `None` when it had to be refused (said once).
-    fn process(
-        &mut self,
-        shared: &Shared,
-        colour: &sensor_msgs::Image,
-        depth: &sensor_msgs::Image,
-        camera: &Camera,
-    ) -> Option<(FrameState, FrameMessages, Duration)> {
-        let t = self.topics.clone();
-        let Some(info) = &camera.colour_info else {
-            self.refuse(shared, "no-info", format!("no camera_info on {} yet: frames wait for it", t.colour_info));
-            return None;
-        };
-        let intrinsics = match to_intrinsics(info) {
-            Ok(i) => i,
-            Err(e) => {
-                self.refuse(shared, "bad-info", format!("{}: {e}", t.colour_info));
-                return None;
-            }
-        };
-        if (colour.width, colour.height) != (intrinsics.width, intrinsics.height) {
-            let text = format!(
-                "{} is {}x{} but {} says {}x{}",
-                t.colour, colour.width, colour.height, t.colour_info, intrinsics.width, intrinsics.height
-            );
-            self.refuse(shared, "colour-size", text);
-            return None;
-        }
-        let rgb = match to_rgb(colour) {
-            Ok(i) => i,
-            Err(e) => {
-                self.refuse(shared, "colour", format!("{}: {e}", t.colour));
-                return None;
-            }
-        };
-        let depth_image = match to_depth(depth, self.opts.depth_scale) {
-            Ok(d) => d,
-            Err(e) => {
-                self.refuse(shared, "depth", format!("{}: {e}", t.depth));
-                return None;
-            }
-        };
-        let unaligned = match self.opts.ros.depth_mode {
-            DepthMode::Aligned => {
-                if (depth.width, depth.height) != (colour.width, colour.height) {
-                    let text = format!(
-                        "{} is {}x{} but the colour image is {}x{}: it is not aligned (set ros.depth_mode = \"unaligned\", or launch realsense2_camera with align_depth:=true)",
-                        t.depth, depth.width, depth.height, colour.width, colour.height
-                    );
-                    self.refuse(shared, "depth-size", text);
-                    return None;
-                }
-                None
-            }
-            DepthMode::Unaligned => {
-                let (Some(dinfo), Some(ext)) = (&camera.depth_info, &camera.extrinsics) else {
-                    let text =
-                        format!("unaligned depth needs {} and {} (latched by the driver)", t.depth_info, t.extrinsics);
-                    self.refuse(shared, "no-extrinsics", text);
-                    return None;
-                };
-                match (to_intrinsics(dinfo), to_isometry(ext)) {
-                    (Ok(di), Ok(iso)) if (di.width, di.height) == (depth.width, depth.height) => Some((di, iso)),
-                    (Err(e), _) | (_, Err(e)) => {
-                        self.refuse(shared, "bad-extrinsics", format!("{} / {}: {e}", t.depth_info, t.extrinsics));
-                        return None;
-                    }
-                    (Ok(di), _) => {
-                        let text = format!(
-                            "{} is {}x{} but {} says {}x{}",
-                            t.depth, depth.width, depth.height, t.depth_info, di.width, di.height
-                        );
-                        self.refuse(shared, "depth-size", text);
-                        return None;
-                    }
-                }
-            }
-        };
-        let started = Instant::now();
-        let people = match self.detector.detect(&rgb) {
-            Ok(p) => p,
-            Err(e) => {
-                self.refuse(shared, "detect", format!("the pose network failed: {e}"));
-                return None;
-            }
-        };
-        let network = started.elapsed();
-        let perceiver = match &mut self.perceiver {
-            Some(p) if p.intrinsics == intrinsics => p,
-            slot => slot.insert(Perceiver::new(self.opts.params.clone(), intrinsics, self.opts.frame.clone())),
-        };
-        let stamp = stamp_secs(&colour.header);
-        let name = format!("{}.{:09}", colour.header.stamp.secs as u32, colour.header.stamp.nsecs);
-        let state = match &unaligned {
-            None => perceiver.process_lookup(&name, stamp, &people, &depth_image),
-            Some((di, iso)) => {
-                let lookup = Registered {
-                    depth: &depth_image,
-                    depth_intrinsics: di,
-                    colour_intrinsics: &intrinsics,
-                    depth_to_colour: iso,
-                };
-                perceiver.process_lookup(&name, stamp, &people, &lookup)
-            }
-        };
-        let messages = frame_messages(&state, &colour.header.stamp, (colour.width, colour.height), &self.style);
-        Some((state, messages, network))
-    }
-
     /// Takes pairs until told to stop.
-    fn run(mut self, shared: Arc<Shared>, out: mpsc::UnboundedSender<Processed>) {
+    fn run(mut self, shared: Arc<Shared>, out: mpsc::UnboundedSender<Published>) {
         let mut last_frame = Instant::now();
         let mut stopped_said = false;
         loop {
@@ -385,11 +259,11 @@ impl Worker {
             };
             let Some(((colour_at, colour), (depth_at, depth), camera)) = job else {
                 let quiet = last_frame.elapsed().as_secs_f64();
-                if quiet > self.opts.ros.camera_timeout_s && !stopped_said {
+                if quiet > self.camera_timeout_s && !stopped_said {
                     tracing::warn!(
                         "no colour and depth frames for {quiet:.1} s on {} and {}: is the camera running? (waiting)",
-                        self.topics.colour,
-                        self.topics.depth
+                        self.topics.input.colour,
+                        self.topics.input.depth
                     );
                     stopped_said = true;
                 }
@@ -398,17 +272,24 @@ impl Worker {
             if stopped_said {
                 tracing::info!(
                     "frames are back on {} after {:.1} s",
-                    self.topics.colour,
+                    self.topics.input.colour,
                     last_frame.elapsed().as_secs_f64()
                 );
                 stopped_said = false;
             }
             last_frame = Instant::now();
-            if let Some((state, messages, network)) = self.process(&shared, &colour, &depth, &camera) {
-                let arrived = colour_at.max(depth_at);
-                let processed = Processed { messages, arrived, network, people: state.people.len() };
-                if out.send(processed).is_err() {
-                    return;
+            match self.frames.process(&colour, &depth, &camera) {
+                Ok(f) => {
+                    let arrived = colour_at.max(depth_at);
+                    let published =
+                        Published { messages: f.messages, arrived, network: f.network, people: f.state.people.len() };
+                    if out.send(published).is_err() {
+                        return;
+                    }
+                }
+                Err(refusal) => {
+                    shared.counters.refused.fetch_add(1, Ordering::Relaxed);
+                    self.once.warn(refusal.kind, refusal.text);
                 }
             }
         }
@@ -569,48 +450,62 @@ async fn run_async(
     // Subscriptions: the images keep few messages (the pairer holds the rest); the
     // calibration topics are latched by the driver.
     let sub_err = |t: &str, e| node_error(&format!("subscribing to {t}"), e);
-    let colour = nh.subscribe::<sensor_msgs::Image>(&topics.colour, 2).await.map_err(|e| sub_err(&topics.colour, e))?;
-    let depth = nh.subscribe::<sensor_msgs::Image>(&topics.depth, 2).await.map_err(|e| sub_err(&topics.depth, e))?;
-    let colour_info = nh
-        .subscribe::<sensor_msgs::CameraInfo>(&topics.colour_info, 1)
+    let colour = nh
+        .subscribe::<sensor_msgs::Image>(&topics.input.colour, 2)
         .await
-        .map_err(|e| sub_err(&topics.colour_info, e))?;
+        .map_err(|e| sub_err(&topics.input.colour, e))?;
+    let depth = nh
+        .subscribe::<sensor_msgs::Image>(&topics.input.depth, 2)
+        .await
+        .map_err(|e| sub_err(&topics.input.depth, e))?;
+    let colour_info = nh
+        .subscribe::<sensor_msgs::CameraInfo>(&topics.input.colour_info, 1)
+        .await
+        .map_err(|e| sub_err(&topics.input.colour_info, e))?;
     let mut tasks = vec![
-        tokio::spawn(pump(colour, topics.colour.clone(), shared.clone(), |s: &Shared, m: sensor_msgs::Image| {
+        tokio::spawn(pump(colour, topics.input.colour.clone(), shared.clone(), |s: &Shared, m: sensor_msgs::Image| {
             s.counters.colour.fetch_add(1, Ordering::Relaxed);
-            s.pairer.lock().expect("no panics holding the lock").0.push_colour(stamp_secs(&m.header), (Instant::now(), m));
+            s.pairer
+                .lock()
+                .expect("no panics holding the lock")
+                .0
+                .push_colour(stamp_secs(&m.header), (Instant::now(), m));
             s.ready.notify_one();
         })),
-        tokio::spawn(pump(depth, topics.depth.clone(), shared.clone(), |s: &Shared, m: sensor_msgs::Image| {
+        tokio::spawn(pump(depth, topics.input.depth.clone(), shared.clone(), |s: &Shared, m: sensor_msgs::Image| {
             s.counters.depth.fetch_add(1, Ordering::Relaxed);
-            s.pairer.lock().expect("no panics holding the lock").0.push_depth(stamp_secs(&m.header), (Instant::now(), m));
+            s.pairer
+                .lock()
+                .expect("no panics holding the lock")
+                .0
+                .push_depth(stamp_secs(&m.header), (Instant::now(), m));
             s.ready.notify_one();
         })),
-        tokio::spawn(pump(colour_info, topics.colour_info.clone(), shared.clone(), |s: &Shared, m| {
+        tokio::spawn(pump(colour_info, topics.input.colour_info.clone(), shared.clone(), |s: &Shared, m| {
             s.pairer.lock().expect("no panics holding the lock").1.colour_info = Some(m);
         })),
     ];
     if opts.ros.depth_mode == DepthMode::Unaligned {
         let info = nh
-            .subscribe::<sensor_msgs::CameraInfo>(&topics.depth_info, 1)
+            .subscribe::<sensor_msgs::CameraInfo>(&topics.input.depth_info, 1)
             .await
-            .map_err(|e| sub_err(&topics.depth_info, e))?;
+            .map_err(|e| sub_err(&topics.input.depth_info, e))?;
         let ext = nh
-            .subscribe::<realsense2_camera::Extrinsics>(&topics.extrinsics, 1)
+            .subscribe::<realsense2_camera::Extrinsics>(&topics.input.extrinsics, 1)
             .await
-            .map_err(|e| sub_err(&topics.extrinsics, e))?;
-        tasks.push(tokio::spawn(pump(info, topics.depth_info.clone(), shared.clone(), |s: &Shared, m| {
+            .map_err(|e| sub_err(&topics.input.extrinsics, e))?;
+        tasks.push(tokio::spawn(pump(info, topics.input.depth_info.clone(), shared.clone(), |s: &Shared, m| {
             s.pairer.lock().expect("no panics holding the lock").1.depth_info = Some(m);
         })));
-        tasks.push(tokio::spawn(pump(ext, topics.extrinsics.clone(), shared.clone(), |s: &Shared, m| {
+        tasks.push(tokio::spawn(pump(ext, topics.input.extrinsics.clone(), shared.clone(), |s: &Shared, m| {
             s.pairer.lock().expect("no panics holding the lock").1.extrinsics = Some(m);
         })));
     }
     let mut outputs = Outputs::new(nh.clone(), topics.clone()).await?;
     tracing::info!(
         "listening on {} and {} ({:?} depth); publishing {}, {}, {}, {}",
-        topics.colour,
-        topics.depth,
+        topics.input.colour,
+        topics.input.depth,
         opts.ros.depth_mode,
         topics.fov,
         topics.tracked,
@@ -618,13 +513,23 @@ async fn run_async(
         topics.tf
     );
 
-    let (tx, mut rx) = mpsc::unbounded_channel::<Processed>();
+    let (tx, mut rx) = mpsc::unbounded_channel::<Published>();
     let style = MarkerStyle {
         arrow_length_m: opts.ros.marker_arrow_m,
         fov_radius_m: opts.ros.marker_fov_radius_m,
         fov_deg: opts.params.fov.fov_deg,
     };
-    let worker = Worker { opts: opts.clone(), topics: topics.clone(), detector, perceiver: None, once: Once::default(), style };
+    let frames = FrameProcessor::new(
+        opts.params.clone(),
+        opts.frame.clone(),
+        opts.ros.depth_mode,
+        opts.depth_scale,
+        topics.input.clone(),
+        detector,
+        style,
+    );
+    let worker =
+        Worker { frames, topics: topics.clone(), camera_timeout_s: opts.ros.camera_timeout_s, once: Once::default() };
     let worker_shared = shared.clone();
     let worker_thread = std::thread::Builder::new()
         .name("perception".into())
@@ -646,11 +551,20 @@ async fn run_async(
         totals.frames_processed += window.processed;
         all_latency.extend(&window.latency_ms);
         all_network.extend(&window.network_ms);
-        let (lat, net) = if final_line { (&all_latency, &all_network) } else { (&window.latency_ms, &window.network_ms) };
+        let (lat, net) =
+            if final_line { (&all_latency, &all_network) } else { (&window.latency_ms, &window.network_ms) };
         let status = Status {
             uptime_s: started.elapsed().as_secs_f64(),
-            colour_hz: if final_line { c as f64 / started.elapsed().as_secs_f64() } else { (c - last_colour) as f64 / dt },
-            depth_hz: if final_line { d as f64 / started.elapsed().as_secs_f64() } else { (d - last_depth) as f64 / dt },
+            colour_hz: if final_line {
+                c as f64 / started.elapsed().as_secs_f64()
+            } else {
+                (c - last_colour) as f64 / dt
+            },
+            depth_hz: if final_line {
+                d as f64 / started.elapsed().as_secs_f64()
+            } else {
+                (d - last_depth) as f64 / dt
+            },
             processed_hz: if final_line {
                 totals.frames_processed as f64 / started.elapsed().as_secs_f64()
             } else {

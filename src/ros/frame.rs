@@ -1,0 +1,182 @@
+//! One camera frame through the pipeline, from ROS messages to ROS messages: the colour and
+//! depth images of a pair with the latest camera_info (and, for unaligned depth, the depth
+//! camera_info and the depth-to-colour extrinsics) become a [`FrameState`] and its
+//! [`FrameMessages`]. Shared by the live node and the bag replay (`perceive --bag`), so both
+//! give the same people for the same messages.
+
+use std::time::{Duration, Instant};
+
+use super::image::{stamp_secs, to_depth, to_intrinsics, to_isometry, to_rgb};
+use super::msgs::{realsense2_camera, sensor_msgs};
+use super::publish::{FrameMessages, MarkerStyle, frame_messages};
+use super::settings::DepthMode;
+use crate::error::Result;
+use crate::perception::Person2D;
+use crate::perception::frames::OutputFrame;
+use crate::perception::pipeline::{FrameState, PerceiveParams, Perceiver};
+use crate::perception::register::Registered;
+
+/// Runs the pose network on a colour image.
+pub trait Detect: Send {
+    fn detect(&mut self, image: &image::RgbImage) -> Result<Vec<Person2D>>;
+}
+
+impl Detect for crate::perception::model::Detector {
+    fn detect(&mut self, image: &image::RgbImage) -> Result<Vec<Person2D>> {
+        crate::perception::model::Detector::detect(self, image)
+    }
+}
+
+/// The latest calibration messages.
+#[derive(Clone, Debug, Default)]
+pub struct Camera {
+    pub colour_info: Option<sensor_msgs::CameraInfo>,
+    pub depth_info: Option<sensor_msgs::CameraInfo>,
+    pub extrinsics: Option<realsense2_camera::Extrinsics>,
+}
+
+/// The resolved input topic names, for messages that name them.
+#[derive(Clone, Debug)]
+pub struct InputTopics {
+    pub colour: String,
+    pub colour_info: String,
+    pub depth: String,
+    pub depth_info: String,
+    pub extrinsics: String,
+}
+
+/// Why a frame was not processed; `kind` groups repeats (each kind is said once).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refusal {
+    pub kind: &'static str,
+    pub text: String,
+}
+
+/// A processed frame.
+pub struct Processed {
+    pub state: FrameState,
+    pub messages: FrameMessages,
+    /// The time the pose network took.
+    pub network: Duration,
+}
+
+/// The pipeline with its state (the tracker) between frames.
+pub struct FrameProcessor {
+    params: PerceiveParams,
+    frame: OutputFrame,
+    depth_mode: DepthMode,
+    depth_scale: f32,
+    topics: InputTopics,
+    detector: Box<dyn Detect>,
+    perceiver: Option<Perceiver>,
+    style: MarkerStyle,
+}
+
+fn refuse<T>(kind: &'static str, text: String) -> std::result::Result<T, Refusal> {
+    Err(Refusal { kind, text })
+}
+
+impl FrameProcessor {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        params: PerceiveParams,
+        frame: OutputFrame,
+        depth_mode: DepthMode,
+        depth_scale: f32,
+        topics: InputTopics,
+        detector: Box<dyn Detect>,
+        style: MarkerStyle,
+    ) -> Self {
+        FrameProcessor { params, frame, depth_mode, depth_scale, topics, detector, perceiver: None, style }
+    }
+
+    /// The depth camera and extrinsics of unaligned depth, checked against the image.
+    fn unaligned(
+        &self,
+        depth: &sensor_msgs::Image,
+        camera: &Camera,
+    ) -> std::result::Result<Option<(crate::perception::camera::Intrinsics, nalgebra::Isometry3<f32>)>, Refusal> {
+        let t = &self.topics;
+        if self.depth_mode == DepthMode::Aligned {
+            return Ok(None);
+        }
+        let (Some(info), Some(ext)) = (&camera.depth_info, &camera.extrinsics) else {
+            return refuse(
+                "no-extrinsics",
+                format!("unaligned depth needs {} and {} (latched by the driver)", t.depth_info, t.extrinsics),
+            );
+        };
+        let di = to_intrinsics(info).or_else(|e| refuse("bad-depth-info", format!("{}: {e}", t.depth_info)))?;
+        let iso = to_isometry(ext).or_else(|e| refuse("bad-extrinsics", format!("{}: {e}", t.extrinsics)))?;
+        if (di.width, di.height) != (depth.width, depth.height) {
+            return refuse(
+                "depth-size",
+                format!(
+                    "{} is {}x{} but {} says {}x{}",
+                    t.depth, depth.width, depth.height, t.depth_info, di.width, di.height
+                ),
+            );
+        }
+        Ok(Some((di, iso)))
+    }
+
+    /// Processes one colour/depth pair.
+    pub fn process(
+        &mut self,
+        colour: &sensor_msgs::Image,
+        depth: &sensor_msgs::Image,
+        camera: &Camera,
+    ) -> std::result::Result<Processed, Refusal> {
+        let t = &self.topics;
+        let Some(info) = &camera.colour_info else {
+            return refuse("no-info", format!("no camera_info on {} yet: frames wait for it", t.colour_info));
+        };
+        let intrinsics = to_intrinsics(info).or_else(|e| refuse("bad-info", format!("{}: {e}", t.colour_info)))?;
+        if (colour.width, colour.height) != (intrinsics.width, intrinsics.height) {
+            return refuse(
+                "colour-size",
+                format!(
+                    "{} is {}x{} but {} says {}x{}",
+                    t.colour, colour.width, colour.height, t.colour_info, intrinsics.width, intrinsics.height
+                ),
+            );
+        }
+        let rgb = to_rgb(colour).or_else(|e| refuse("colour", format!("{}: {e}", t.colour)))?;
+        let depth_image =
+            to_depth(depth, self.depth_scale).or_else(|e| refuse("depth", format!("{}: {e}", t.depth)))?;
+        if self.depth_mode == DepthMode::Aligned && (depth.width, depth.height) != (colour.width, colour.height) {
+            return refuse(
+                "depth-size",
+                format!(
+                    "{} is {}x{} but the colour image is {}x{}: it is not aligned (set ros.depth_mode = \"unaligned\", or launch realsense2_camera with align_depth:=true)",
+                    t.depth, depth.width, depth.height, colour.width, colour.height
+                ),
+            );
+        }
+        let unaligned = self.unaligned(depth, camera)?;
+        let started = Instant::now();
+        let people =
+            self.detector.detect(&rgb).or_else(|e| refuse("detect", format!("the pose network failed: {e}")))?;
+        let network = started.elapsed();
+        let perceiver = match &mut self.perceiver {
+            Some(p) if p.intrinsics == intrinsics => p,
+            slot => slot.insert(Perceiver::new(self.params.clone(), intrinsics, self.frame.clone())),
+        };
+        let stamp = stamp_secs(&colour.header);
+        let name = format!("{}.{:09}", colour.header.stamp.secs as u32, colour.header.stamp.nsecs);
+        let state = match &unaligned {
+            None => perceiver.process_lookup(&name, stamp, &people, &depth_image),
+            Some((di, iso)) => {
+                let lookup = Registered {
+                    depth: &depth_image,
+                    depth_intrinsics: di,
+                    colour_intrinsics: &intrinsics,
+                    depth_to_colour: iso,
+                };
+                perceiver.process_lookup(&name, stamp, &people, &lookup)
+            }
+        };
+        let messages = frame_messages(&state, &colour.header.stamp, (colour.width, colour.height), &self.style);
+        Ok(Processed { state, messages, network })
+    }
+}
