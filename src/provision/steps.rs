@@ -17,10 +17,32 @@ const RUNTIME_UNIT: &str = include_str!("../../provisioning/systemd/pepper-kit.s
 const NAOQI_CONF: &str = include_str!("../../provisioning/naoqi/naoqi.conf");
 const NAOQI_CREDENTIALS: &str = include_str!("../../provisioning/naoqi/naoqi-credentials");
 const LINK_CONNECTION: &str = include_str!("../../provisioning/network/pepper-link.nmconnection");
+const ROS_ENV: &str = include_str!("../../provisioning/ros/ros.env");
+const ROS_WRAPPER: &str = include_str!("../../provisioning/ros/pepper-kit-ros");
+const CAMERA_LAUNCH: &str = include_str!("../../provisioning/ros/launch/camera.launch");
+const NAOQI_LAUNCH: &str = include_str!("../../provisioning/ros/launch/naoqi.launch");
+/// The ROS graph's units on JetPack 5: native Noetic.
+const GRAPH_NATIVE: [(&str, &str); 3] = [
+    ("ros-master.service", include_str!("../../provisioning/systemd/native/ros-master.service")),
+    ("realsense-camera.service", include_str!("../../provisioning/systemd/native/realsense-camera.service")),
+    ("naoqi-driver.service", include_str!("../../provisioning/systemd/native/naoqi-driver.service")),
+];
+/// The ROS graph's units on JetPack 6: the same launch files in the focal Noetic container.
+const GRAPH_CONTAINER: [(&str, &str); 3] = [
+    ("ros-master.service", include_str!("../../provisioning/systemd/container/ros-master.service")),
+    ("realsense-camera.service", include_str!("../../provisioning/systemd/container/realsense-camera.service")),
+    ("naoqi-driver.service", include_str!("../../provisioning/systemd/container/naoqi-driver.service")),
+];
 
 /// Where pepper-kit keeps its scripts, stamps and runtime on the Jetson.
 pub const KIT_DIR: &str = "/opt/pepper-kit";
 pub const RUNTIME_USER: &str = "pepper-kit";
+/// The ROS addresses every unit of the graph (and the runtime) reads.
+pub const ROS_ENV_PATH: &str = "/etc/pepper-kit/ros.env";
+/// Sources ROS and the kit's workspace, then runs its arguments (host and container alike).
+pub const ROS_WRAPPER_PATH: &str = "/usr/local/bin/pepper-kit-ros";
+/// The units of the robot's ROS graph, in start order.
+pub const GRAPH_UNITS: [&str; 3] = ["ros-master.service", "realsense-camera.service", "naoqi-driver.service"];
 
 /// Every step, in the order they run.
 pub fn all() -> &'static [Step] {
@@ -37,6 +59,7 @@ pub fn all() -> &'static [Step] {
         Step { id: "ros-workspace", title: "realsense-ros and NAOqi driver", plan: ros_workspace },
         Step { id: "naoqi", title: "NAOqi driver settings and credentials", plan: naoqi },
         Step { id: "runtime", title: "runtime user, folders and unit", plan: runtime },
+        Step { id: "ros-graph", title: "ROS graph at boot (master, camera, NAOqi driver)", plan: ros_graph },
         Step { id: "network", title: "Pepper Ethernet link", plan: network },
         Step { id: "realsense-link", title: "RealSense on a USB 3 link", plan: realsense_link },
     ]
@@ -415,6 +438,73 @@ fn runtime(ctx: &mut Ctx) -> Result<Plan> {
         }
     }
     plan.merge(unit(ctx, "pepper-kit.service", RUNTIME_UNIT)?);
+    Ok(plan)
+}
+
+/// A file the `ros-graph` step installs (root-owned).
+#[derive(Clone, Debug)]
+pub struct Installed {
+    pub path: String,
+    pub content: String,
+    pub mode: u32,
+}
+
+/// The ROS graph's files for a Jetson on Ubuntu `os_version` whose address on the Pepper link is
+/// `link_address` (`192.168.100.2/24`): the env file, the wrapper, the launch files, then the
+/// units (under `/etc/systemd/system/`), native on 20.04 (JetPack 5), containers on 22.04.
+pub fn ros_graph_files(os_version: &str, link_address: &str) -> Result<Vec<Installed>> {
+    let units = match os_version {
+        "20.04" => GRAPH_NATIVE,
+        "22.04" => GRAPH_CONTAINER,
+        v => {
+            return Err(Error::runtime(
+                "ros-graph",
+                format!("Ubuntu {v:?} is neither 20.04 (JetPack 5) nor 22.04 (JetPack 6): no way to run ROS Noetic is known"),
+            ));
+        }
+    };
+    let ip = link_address.split('/').next().unwrap_or("");
+    if ip.parse::<std::net::Ipv4Addr>().is_err() {
+        return Err(Error::usage(format!("the Pepper link address {link_address:?} is not an IPv4 address"))
+            .with_hint("give --link-address as ADDRESS/PREFIX, e.g. 192.168.100.2/24"));
+    }
+    let image = list(ROS_IMAGE)[0];
+    let f = |path: &str, content: String, mode: u32| Installed { path: path.to_string(), content, mode };
+    let mut files = vec![
+        f(ROS_ENV_PATH, fill(ROS_ENV, &[("ros_ip", ip)]), 0o644),
+        f(ROS_WRAPPER_PATH, ROS_WRAPPER.to_string(), 0o755),
+        f("/etc/pepper-kit/ros/camera.launch", CAMERA_LAUNCH.to_string(), 0o644),
+        f("/etc/pepper-kit/ros/naoqi.launch", NAOQI_LAUNCH.to_string(), 0o644),
+    ];
+    for (name, content) in units {
+        files.push(f(&format!("/etc/systemd/system/{name}"), fill(content, &[("image", image)]), 0o644));
+    }
+    Ok(files)
+}
+
+/// roscore, realsense2_camera and naoqi_driver as enabled units, with one ROS env file.
+fn ros_graph(ctx: &mut Ctx) -> Result<Plan> {
+    let w = ctx.wanted.clone();
+    let mut plan = Plan::unchanged();
+    for i in ros_graph_files(&ctx.facts.os_version, &w.link_address)? {
+        match i.path.strip_prefix("/etc/systemd/system/") {
+            Some(name) => plan.merge(unit(ctx, name, &i.content)?),
+            None => plan.merge(file(ctx, &i.path, &i.content, i.mode, "root", "root", false)?),
+        }
+    }
+    // LoadCredential= fails a unit whose file is missing: robots before NAOqi 2.9 get an empty one.
+    let cred = "/etc/pepper-kit/naoqi-credentials";
+    if naoqi_port(&w.naoqi_version) != 9503 && ctx.host.read_root(cred)?.is_none() {
+        let none = "# NAOqi before 2.9 takes no credentials; the units load this file as the credential `naoqi`.\n";
+        plan.merge(file(ctx, cred, none, 0o600, "root", "root", false)?);
+    }
+    // One daemon-reload, after every unit is written.
+    let reload = Action::run(&["systemctl", "daemon-reload"]);
+    let is_reload = |a: &Action| matches!(a, Action::Run { argv } if argv == &["systemctl", "daemon-reload"]);
+    if plan.actions.iter().any(is_reload) {
+        plan.actions.retain(|a| !is_reload(a));
+        plan.actions.push(reload);
+    }
     Ok(plan)
 }
 
