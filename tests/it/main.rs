@@ -15,3 +15,4 @@ mod remote;
 mod sshd;
 mod synthetic;
 mod synthetic_accuracy;
+mod units;

@@ -106,7 +106,7 @@ fn provision_converges_then_changes_nothing_and_resumes_after_a_failure() {
     for done in ["hostname", "ssh-key", "power-mode", "jetson-clocks", "swap"] {
         assert_eq!(status_of(&o, done), "unchanged", "{done}");
     }
-    for step in ["packages", "ros", "realsense-udev", "realsense-sdk", "ros-workspace", "naoqi", "runtime", "network"] {
+    for step in ["packages", "ros", "realsense-udev", "realsense-sdk", "ros-workspace", "naoqi", "runtime", "ros-graph", "network"] {
         assert_eq!(status_of(&o, step), "changed", "{step}: {}", stdout(&o));
     }
     assert_eq!(status_of(&o, "realsense-link"), "unchanged");
@@ -124,6 +124,18 @@ fn provision_converges_then_changes_nothing_and_resumes_after_a_failure() {
         s.sim_state("enabled/pepper-kit.service").exists() && s.sim_state("enabled/jetson-clocks.service").exists()
     );
     assert_eq!(state("eth0-addr").trim(), "192.168.100.2/24");
+    // The ROS graph: JetPack 6, so the container units, enabled, with one ros.env.
+    for u in ["ros-master.service", "realsense-camera.service", "naoqi-driver.service"] {
+        assert!(s.sim_state(&format!("enabled/{u}")).exists(), "{u} is not enabled");
+        let unit = std::fs::read_to_string(s.path(&format!("etc/systemd/system/{u}"))).unwrap();
+        assert!(unit.contains("docker run --rm --name") && unit.contains("ros:noetic-ros-base-focal"), "{unit}");
+    }
+    let env = std::fs::read_to_string(s.path("etc/pepper-kit/ros.env")).unwrap();
+    assert!(env.contains("ROS_MASTER_URI=http://192.168.100.2:11311\nROS_IP=192.168.100.2\n"), "{env}");
+    let wrapper = std::fs::metadata(s.path("sbin/pepper-kit-ros")).unwrap();
+    assert_eq!((wrapper.mode() & 0o777, wrapper.uid()), (0o755, 0));
+    assert!(s.path("etc/pepper-kit/ros/camera.launch").exists() && s.path("etc/pepper-kit/ros/naoqi.launch").exists());
+    assert_eq!(state("calls.log").lines().filter(|l| *l == "systemctl daemon-reload").count(), 3, "one per unit step");
     assert!(std::fs::read_to_string(s.path("etc/pepper-kit/naoqi.conf")).unwrap().contains("NAOQI_PORT=9503"));
     let cred = s.path("etc/pepper-kit/naoqi-credentials");
     let meta = std::fs::metadata(&cred).unwrap();
