@@ -316,3 +316,61 @@ fn a_power_mode_that_needs_a_reboot_is_rechecked_after_it() {
     assert_eq!(code(&o), 0, "{}", stderr(&o));
     assert_eq!(status_of(&o, "power-mode"), "unchanged");
 }
+
+#[test]
+fn an_older_naoqi_robot_gets_port_9559_and_an_empty_credential_then_nothing_changes() {
+    let s = Sshd::jetson();
+    let run = || {
+        let mut args: Vec<String> = vec!["--json".into(), "provision".into(), "--naoqi-version".into(), "2.5".into()];
+        args.extend(s.flags(&s.trusted_known_hosts()));
+        Command::new(env!("CARGO_BIN_EXE_pepper-kit"))
+            .args(&args)
+            .env_remove("PEPPER_KIT_NAOQI_PASSWORD")
+            .env_remove("PEPPER_KIT_CONFIG")
+            .output()
+            .unwrap()
+    };
+    let o = run();
+    assert_eq!(code(&o), 0, "{}\n{}", stdout(&o), stderr(&o));
+    assert_eq!(status_of(&o, "ros-graph"), "changed");
+    assert!(std::fs::read_to_string(s.path("etc/pepper-kit/naoqi.conf")).unwrap().contains("NAOQI_PORT=9559"));
+    // LoadCredential= needs the file; it holds no user and no password.
+    let cred = s.path("etc/pepper-kit/naoqi-credentials");
+    let meta = std::fs::metadata(&cred).unwrap();
+    assert_eq!((meta.mode() & 0o777, meta.uid()), (0o600, 0));
+    let text = std::fs::read_to_string(&cred).unwrap();
+    assert!(!text.contains("user=") && !text.contains("password="), "{text}");
+    let o = run();
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    for (step, st) in statuses(&o) {
+        assert!(st == "unchanged" || st == "skipped", "{step} is {st} on the second run: {}", stdout(&o));
+    }
+}
+
+#[test]
+fn the_simulated_systemctl_refuses_what_systemctl_refuses() {
+    use pepper_kit::remote::Target;
+    use pepper_kit::remote::ssh::{SshOptions, SshTarget};
+    use pepper_kit::remote::sudo::Host;
+    let s = Sshd::jetson();
+    let mut o = SshOptions::new("127.0.0.1", s.port, "root");
+    o.identity = Some(s.path("client_key"));
+    o.known_hosts = s.trusted_known_hosts();
+    let mut h = Host::with_sudo_password(Box::new(SshTarget::connect(o).unwrap()) as Box<dyn Target>, None).unwrap();
+    // A unit file that does not exist, and a name that is no unit name.
+    let r = h.run_root(&["systemctl", "enable", "ros-master.service"]).unwrap();
+    assert_ne!(r.status, 0);
+    assert!(String::from_utf8_lossy(&r.stderr).contains("does not exist"));
+    assert_ne!(h.run_root(&["systemctl", "enable", "ros master"]).unwrap().status, 0);
+    assert_ne!(h.run_root(&["systemctl", "is-enabled", "nope.service"]).unwrap().status, 0);
+    // A unit without [Install] is not enabled: it stays static, as with the real systemctl.
+    h.write_root("/etc/systemd/system/x.service", b"[Service]\nExecStart=/bin/true\n", 0o644, "root", "root").unwrap();
+    assert!(h.run_root(&["systemctl", "enable", "x.service"]).unwrap().success());
+    assert_eq!(h.run_root(&["systemctl", "is-enabled", "x.service"]).unwrap().stdout_str(), "static");
+    assert!(!s.sim_state("enabled/x.service").exists());
+    // With one, it is.
+    let unit = b"[Service]\nExecStart=/bin/true\n[Install]\nWantedBy=multi-user.target\n";
+    h.write_root("/etc/systemd/system/y.service", unit, 0o644, "root", "root").unwrap();
+    assert!(h.run_root(&["systemctl", "enable", "y.service"]).unwrap().success());
+    assert_eq!(h.run_root(&["systemctl", "is-enabled", "y.service"]).unwrap().stdout_str(), "enabled");
+}
