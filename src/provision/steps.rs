@@ -459,7 +459,9 @@ pub fn ros_graph_files(os_version: &str, link_address: &str) -> Result<Vec<Insta
         v => {
             return Err(Error::runtime(
                 "ros-graph",
-                format!("Ubuntu {v:?} is neither 20.04 (JetPack 5) nor 22.04 (JetPack 6): no way to run ROS Noetic is known"),
+                format!(
+                    "Ubuntu {v:?} is neither 20.04 (JetPack 5) nor 22.04 (JetPack 6): no way to run ROS Noetic is known"
+                ),
             ));
         }
     };

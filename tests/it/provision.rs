@@ -106,7 +106,17 @@ fn provision_converges_then_changes_nothing_and_resumes_after_a_failure() {
     for done in ["hostname", "ssh-key", "power-mode", "jetson-clocks", "swap"] {
         assert_eq!(status_of(&o, done), "unchanged", "{done}");
     }
-    for step in ["packages", "ros", "realsense-udev", "realsense-sdk", "ros-workspace", "naoqi", "runtime", "ros-graph", "network"] {
+    for step in [
+        "packages",
+        "ros",
+        "realsense-udev",
+        "realsense-sdk",
+        "ros-workspace",
+        "naoqi",
+        "runtime",
+        "ros-graph",
+        "network",
+    ] {
         assert_eq!(status_of(&o, step), "changed", "{step}: {}", stdout(&o));
     }
     assert_eq!(status_of(&o, "realsense-link"), "unchanged");

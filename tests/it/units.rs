@@ -110,7 +110,9 @@ fn every_shipped_unit_passes_systemd_analyze_verify() {
     // The raw files (one root per folder: native and container units share names)...
     let shipped = shipped_units();
     let names: BTreeSet<&str> = shipped.iter().map(|(n, _)| n.as_str()).collect();
-    for want in ["pepper-kit.service", "jetson-clocks.service", "native/ros-master.service", "container/naoqi-driver.service"] {
+    for want in
+        ["pepper-kit.service", "jetson-clocks.service", "native/ros-master.service", "container/naoqi-driver.service"]
+    {
         assert!(names.contains(want), "{want} is not shipped: {names:?}");
     }
     for dir in ["native/", "container/", ""] {
@@ -195,16 +197,19 @@ fn every_ros_process_reads_the_one_ros_env() {
         assert_eq!(uri, format!("http://{ip}:11311"), "naoqi_driver dials http://<roscore_ip>:11311");
         assert!(!env.contains("{{"), "{env}");
         for (name, unit) in installed_units(os) {
-            let starts_ros = ["roslaunch", "roscore", "pepper-kit run"].iter().any(|p| {
-                values(&unit, "ExecStart").iter().any(|e| e.contains(p))
-            });
+            let starts_ros = ["roslaunch", "roscore", "pepper-kit run"]
+                .iter()
+                .any(|p| values(&unit, "ExecStart").iter().any(|e| e.contains(p)));
             if name == "jetson-clocks.service" {
                 assert!(!starts_ros);
                 continue;
             }
             assert!(starts_ros, "{os} {name}");
-            assert!(values(&unit, "EnvironmentFile").contains(&ROS_ENV_PATH) || unit.contains("--env-file /etc/pepper-kit/ros.env"),
-                "{os} {name} does not read {ROS_ENV_PATH}");
+            assert!(
+                values(&unit, "EnvironmentFile").contains(&ROS_ENV_PATH)
+                    || unit.contains("--env-file /etc/pepper-kit/ros.env"),
+                "{os} {name} does not read {ROS_ENV_PATH}"
+            );
             // Inside a container the environment is docker's: it must get the same file.
             if unit.contains("docker run") {
                 assert!(unit.contains("--env-file /etc/pepper-kit/ros.env --"), "{os} {name}");
@@ -213,7 +218,10 @@ fn every_ros_process_reads_the_one_ros_env() {
             }
             // Nobody sets the addresses another way.
             for l in unit.lines().filter(|l| !l.trim_start().starts_with('#')) {
-                assert!(!l.contains("ROS_MASTER_URI") && !l.contains("ROS_IP") && !l.contains("__master"), "{os} {name}: {l}");
+                assert!(
+                    !l.contains("ROS_MASTER_URI") && !l.contains("ROS_IP") && !l.contains("__master"),
+                    "{os} {name}: {l}"
+                );
             }
             if name != "pepper-kit.service" {
                 assert_eq!(values(&unit, "KillSignal"), ["SIGINT"], "{os} {name}: roslaunch stops cleanly on SIGINT");
@@ -303,7 +311,10 @@ fn the_graph_follows_the_ubuntu_release() {
         let (a, b) = (unit(&native, n), unit(&container, n));
         assert!(!a.contains("docker") && a.contains(&format!("ExecStart={ROS_WRAPPER_PATH} ros")), "{n}: {a}");
         assert!(values(&a, "User") == ["pepper-kit"], "{n}: native ROS runs as the runtime user");
-        assert!(b.contains("docker run --rm --name ") && b.contains("ros:noetic-ros-base-focal pepper-kit-ros ros"), "{n}: {b}");
+        assert!(
+            b.contains("docker run --rm --name ") && b.contains("ros:noetic-ros-base-focal pepper-kit-ros ros"),
+            "{n}: {b}"
+        );
         assert!(!b.contains("{{"), "{n}");
     }
     assert!(unit(&container, "realsense-camera.service").contains("--volume /dev/bus/usb:/dev/bus/usb"));
