@@ -32,5 +32,8 @@
     <!-- Unplugged at boot: wait for it; unplugged while running: reconnect. -->
     <arg name="wait_for_device_timeout" value="-1.0"/>
     <arg name="reconnect_timeout"       value="6.0"/>
+    <!-- The nodelets are not required nodes: roslaunch would outlive a crashed driver, so it
+         respawns them (a crashed roslaunch is restarted by systemd). -->
+    <arg name="respawn"                 value="true"/>
   </include>
 </launch>
