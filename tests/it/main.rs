@@ -17,3 +17,4 @@ mod remote;
 mod sshd;
 mod synthetic;
 mod synthetic_accuracy;
+mod units;

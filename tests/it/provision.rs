@@ -106,7 +106,17 @@ fn provision_converges_then_changes_nothing_and_resumes_after_a_failure() {
     for done in ["hostname", "ssh-key", "power-mode", "jetson-clocks", "swap"] {
         assert_eq!(status_of(&o, done), "unchanged", "{done}");
     }
-    for step in ["packages", "ros", "realsense-udev", "realsense-sdk", "ros-workspace", "naoqi", "runtime", "network"] {
+    for step in [
+        "packages",
+        "ros",
+        "realsense-udev",
+        "realsense-sdk",
+        "ros-workspace",
+        "naoqi",
+        "runtime",
+        "ros-graph",
+        "network",
+    ] {
         assert_eq!(status_of(&o, step), "changed", "{step}: {}", stdout(&o));
     }
     assert_eq!(status_of(&o, "realsense-link"), "unchanged");
@@ -124,6 +134,18 @@ fn provision_converges_then_changes_nothing_and_resumes_after_a_failure() {
         s.sim_state("enabled/pepper-kit.service").exists() && s.sim_state("enabled/jetson-clocks.service").exists()
     );
     assert_eq!(state("eth0-addr").trim(), "192.168.100.2/24");
+    // The ROS graph: JetPack 6, so the container units, enabled, with one ros.env.
+    for u in ["ros-master.service", "realsense-camera.service", "naoqi-driver.service"] {
+        assert!(s.sim_state(&format!("enabled/{u}")).exists(), "{u} is not enabled");
+        let unit = std::fs::read_to_string(s.path(&format!("etc/systemd/system/{u}"))).unwrap();
+        assert!(unit.contains("docker run --rm --name") && unit.contains("ros:noetic-ros-base-focal"), "{unit}");
+    }
+    let env = std::fs::read_to_string(s.path("etc/pepper-kit/ros.env")).unwrap();
+    assert!(env.contains("ROS_MASTER_URI=http://192.168.100.2:11311\nROS_IP=192.168.100.2\n"), "{env}");
+    let wrapper = std::fs::metadata(s.path("sbin/pepper-kit-ros")).unwrap();
+    assert_eq!((wrapper.mode() & 0o777, wrapper.uid()), (0o755, 0));
+    assert!(s.path("etc/pepper-kit/ros/camera.launch").exists() && s.path("etc/pepper-kit/ros/naoqi.launch").exists());
+    assert_eq!(state("calls.log").lines().filter(|l| *l == "systemctl daemon-reload").count(), 3, "one per unit step");
     assert!(std::fs::read_to_string(s.path("etc/pepper-kit/naoqi.conf")).unwrap().contains("NAOQI_PORT=9503"));
     let cred = s.path("etc/pepper-kit/naoqi-credentials");
     let meta = std::fs::metadata(&cred).unwrap();
@@ -303,4 +325,62 @@ fn a_power_mode_that_needs_a_reboot_is_rechecked_after_it() {
     let o = provision(&s, &[]);
     assert_eq!(code(&o), 0, "{}", stderr(&o));
     assert_eq!(status_of(&o, "power-mode"), "unchanged");
+}
+
+#[test]
+fn an_older_naoqi_robot_gets_port_9559_and_an_empty_credential_then_nothing_changes() {
+    let s = Sshd::jetson();
+    let run = || {
+        let mut args: Vec<String> = vec!["--json".into(), "provision".into(), "--naoqi-version".into(), "2.5".into()];
+        args.extend(s.flags(&s.trusted_known_hosts()));
+        Command::new(env!("CARGO_BIN_EXE_pepper-kit"))
+            .args(&args)
+            .env_remove("PEPPER_KIT_NAOQI_PASSWORD")
+            .env_remove("PEPPER_KIT_CONFIG")
+            .output()
+            .unwrap()
+    };
+    let o = run();
+    assert_eq!(code(&o), 0, "{}\n{}", stdout(&o), stderr(&o));
+    assert_eq!(status_of(&o, "ros-graph"), "changed");
+    assert!(std::fs::read_to_string(s.path("etc/pepper-kit/naoqi.conf")).unwrap().contains("NAOQI_PORT=9559"));
+    // LoadCredential= needs the file; it holds no user and no password.
+    let cred = s.path("etc/pepper-kit/naoqi-credentials");
+    let meta = std::fs::metadata(&cred).unwrap();
+    assert_eq!((meta.mode() & 0o777, meta.uid()), (0o600, 0));
+    let text = std::fs::read_to_string(&cred).unwrap();
+    assert!(!text.contains("user=") && !text.contains("password="), "{text}");
+    let o = run();
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    for (step, st) in statuses(&o) {
+        assert!(st == "unchanged" || st == "skipped", "{step} is {st} on the second run: {}", stdout(&o));
+    }
+}
+
+#[test]
+fn the_simulated_systemctl_refuses_what_systemctl_refuses() {
+    use pepper_kit::remote::Target;
+    use pepper_kit::remote::ssh::{SshOptions, SshTarget};
+    use pepper_kit::remote::sudo::Host;
+    let s = Sshd::jetson();
+    let mut o = SshOptions::new("127.0.0.1", s.port, "root");
+    o.identity = Some(s.path("client_key"));
+    o.known_hosts = s.trusted_known_hosts();
+    let mut h = Host::with_sudo_password(Box::new(SshTarget::connect(o).unwrap()) as Box<dyn Target>, None).unwrap();
+    // A unit file that does not exist, and a name that is no unit name.
+    let r = h.run_root(&["systemctl", "enable", "ros-master.service"]).unwrap();
+    assert_ne!(r.status, 0);
+    assert!(String::from_utf8_lossy(&r.stderr).contains("does not exist"));
+    assert_ne!(h.run_root(&["systemctl", "enable", "ros master"]).unwrap().status, 0);
+    assert_ne!(h.run_root(&["systemctl", "is-enabled", "nope.service"]).unwrap().status, 0);
+    // A unit without [Install] is not enabled: it stays static, as with the real systemctl.
+    h.write_root("/etc/systemd/system/x.service", b"[Service]\nExecStart=/bin/true\n", 0o644, "root", "root").unwrap();
+    assert!(h.run_root(&["systemctl", "enable", "x.service"]).unwrap().success());
+    assert_eq!(h.run_root(&["systemctl", "is-enabled", "x.service"]).unwrap().stdout_str(), "static");
+    assert!(!s.sim_state("enabled/x.service").exists());
+    // With one, it is.
+    let unit = b"[Service]\nExecStart=/bin/true\n[Install]\nWantedBy=multi-user.target\n";
+    h.write_root("/etc/systemd/system/y.service", unit, 0o644, "root", "root").unwrap();
+    assert!(h.run_root(&["systemctl", "enable", "y.service"]).unwrap().success());
+    assert_eq!(h.run_root(&["systemctl", "is-enabled", "y.service"]).unwrap().stdout_str(), "enabled");
 }
