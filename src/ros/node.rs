@@ -232,6 +232,7 @@ impl Worker {
     fn run(mut self, shared: Arc<Shared>, out: mpsc::UnboundedSender<Published>) {
         let mut last_frame = Instant::now();
         let mut stopped_said = false;
+        let mut any_frame = false;
         loop {
             let job = {
                 let mut guard = shared.pairer.lock().expect("no thread panics holding the lock");
@@ -260,24 +261,26 @@ impl Worker {
             let Some(((colour_at, colour), (depth_at, depth), camera)) = job else {
                 let quiet = last_frame.elapsed().as_secs_f64();
                 if quiet > self.camera_timeout_s && !stopped_said {
-                    tracing::warn!(
-                        "no colour and depth frames for {quiet:.1} s on {} and {}: is the camera running? (waiting)",
-                        self.topics.input.colour,
-                        self.topics.input.depth
-                    );
+                    let (colour, depth) = (&self.topics.input.colour, &self.topics.input.depth);
+                    if any_frame {
+                        tracing::warn!(
+                            "no colour and depth frames for {quiet:.1} s on {colour} and {depth}: is the camera running? (waiting)"
+                        );
+                    } else {
+                        tracing::info!("waiting for the first colour and depth frames on {colour} and {depth}");
+                    }
                     stopped_said = true;
                 }
                 continue;
             };
-            if stopped_said {
+            if stopped_said && any_frame {
                 tracing::info!(
                     "frames are back on {} after {:.1} s",
                     self.topics.input.colour,
                     last_frame.elapsed().as_secs_f64()
                 );
-                stopped_said = false;
             }
-            last_frame = Instant::now();
+            (last_frame, any_frame, stopped_said) = (Instant::now(), true, false);
             match self.frames.process(&colour, &depth, &camera) {
                 Ok(f) => {
                     let arrived = colour_at.max(depth_at);

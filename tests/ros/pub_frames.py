@@ -93,10 +93,14 @@ def main():
     w, h = meta["width"], meta["height"]
     period = 1.0 / a.rate
     for _ in range(a.garbage):
+        # A good colour image with a depth image a third the size its step and height say.
+        stamp = rospy.Time.now()
+        good = image_msg(w, h, a.colour_encoding, rgb, "camera_color_optical_frame")
         bad = image_msg(depth["width"], depth["height"], a.depth_encoding, depth_bytes[: len(depth_bytes) // 3],
                         "camera_color_optical_frame")
         bad.step = len(depth_bytes) // depth["height"]
-        bad.header.stamp = rospy.Time.now()
+        good.header.stamp = bad.header.stamp = stamp
+        colour_pub.publish(good)
         depth_pub.publish(bad)
         time.sleep(period)
     sent = 0

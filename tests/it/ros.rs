@@ -1,0 +1,416 @@
+//! `pepper-kit run` against real ROS: Debian's rosmaster, rospy publishers of a RealSense-like
+//! camera (tests/ros/pub_frames.py), typed rospy subscribers (tests/ros/echo.py, whose
+//! connections check our MD5 sums) and `rostopic`. The scene is a real photo before a plane
+//! whose geometry gives the truth (tests/it/ros_scene.rs).
+
+use std::collections::HashMap;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use roslibrust::RosMessageType;
+use serde_json::Value;
+
+use super::common::{data, root};
+use super::ros_scene::{self, Plane, angle_diff_deg, quaternion_yaw_deg};
+use super::rosenv::{Master, lines, python_msgs, require_ros, serial};
+use pepper_kit::ros::msgs::{
+    geometry_msgs, hri_msgs, people_det_msgs, realsense2_camera, sensor_msgs, std_msgs, tf2_msgs, visualization_msgs,
+};
+
+/// Our generated types' MD5 sums against the Python classes genpy makes from the same
+/// definitions (and, for the standard messages, Debian's own shipped classes).
+#[test]
+fn message_md5_sums_are_what_ros_computes() {
+    require_ros();
+    fn desc<T: RosMessageType>() -> (&'static str, &'static str) {
+        (T::DESCRIPTION.ros_type_name, T::DESCRIPTION.md5sum)
+    }
+    let ours: Vec<(&str, &str)> = vec![
+        desc::<std_msgs::Header>(),
+        desc::<sensor_msgs::Image>(),
+        desc::<sensor_msgs::CameraInfo>(),
+        desc::<geometry_msgs::PointStamped>(),
+        desc::<tf2_msgs::TFMessage>(),
+        desc::<visualization_msgs::MarkerArray>(),
+        desc::<hri_msgs::IdsList>(),
+        desc::<hri_msgs::Skeleton2D>(),
+        desc::<people_det_msgs::HumanDetectionFovArray>(),
+        desc::<people_det_msgs::HumanBodyJoints>(),
+        desc::<realsense2_camera::Extrinsics>(),
+    ];
+    let script = "import importlib, sys\nfor t in sys.argv[1:]:\n    p, n = t.split('/')\n    print(t, getattr(importlib.import_module(p + '.msg'), n)._md5sum)\n";
+    let out = Command::new("/usr/bin/python3")
+        .env("PYTHONPATH", python_msgs())
+        .args(["-c", script])
+        .args(ours.iter().map(|(t, _)| *t))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let theirs: HashMap<String, String> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_once(' ').map(|(a, b)| (a.to_string(), b.to_string())))
+        .collect();
+    for (t, md5) in &ours {
+        assert_eq!(theirs.get(*t).map(String::as_str), Some(*md5), "{t}");
+    }
+    // realsense-ros's own generated code gives this sum for its Extrinsics (ros1-legacy).
+    assert_eq!(realsense2_camera::Extrinsics::DESCRIPTION.md5sum, "3627b43073f4cd5dd6dc179a49eda2ad");
+    // The standard messages are Debian's files, byte for byte.
+    for pkg in ["std_msgs", "geometry_msgs", "sensor_msgs", "tf2_msgs", "visualization_msgs"] {
+        for e in std::fs::read_dir(root().join("src/ros/msg").join(pkg).join("msg")).unwrap() {
+            let p = e.unwrap().path();
+            let system = std::path::Path::new("/usr/share").join(pkg).join("msg").join(p.file_name().unwrap());
+            assert_eq!(std::fs::read(&p).unwrap(), std::fs::read(&system).unwrap(), "{}", p.display());
+        }
+    }
+    // The corrected array: an array of people, unlike the paper's single one.
+    let def = people_det_msgs::HumanDetectionFovArray::DESCRIPTION.definition;
+    assert!(def.lines().any(|l| l.trim() == "people_det_msgs/HumanDetectionFov[] people"), "{def}");
+}
+
+/// What a run saw: the echo's messages by topic, the node's stderr and JSON lines.
+struct Run {
+    topics: HashMap<String, Vec<Value>>,
+    stderr: String,
+    json: Vec<Value>,
+    exited_in: Duration,
+    exit_code: Option<i32>,
+    sent_stamps: Vec<f64>,
+}
+
+/// Everything one live run needs.
+struct Live<'a> {
+    master: &'a mut Master,
+    node_args: Vec<String>,
+    publisher_args: Vec<String>,
+    echo_topics: Vec<String>,
+    /// Start the master this long after the node (a late master), if set.
+    master_late: Option<Duration>,
+}
+
+fn scene_dir(plane: Plane) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    ros_scene::write(dir.path(), &data("images/zidane.jpg"), plane);
+    dir
+}
+
+impl Live<'_> {
+    fn go(self, scene: &std::path::Path) -> Run {
+        let node_args: Vec<&str> = self.node_args.iter().map(String::as_str).collect();
+        let node = self.master.pepper_kit_run(&node_args);
+        if let Some(late) = self.master_late {
+            std::thread::sleep(late);
+            self.master.launch();
+        }
+        let mut echo_args = vec!["--duration".to_string(), "40".to_string()];
+        echo_args.extend(self.echo_topics.iter().cloned());
+        let echo_args: Vec<&str> = echo_args.iter().map(String::as_str).collect();
+        let mut echo = self.master.python("echo.py", &echo_args);
+        echo.wait_for("ready", Duration::from_secs(30));
+        let mut pub_args = vec![scene.to_str().unwrap().to_string()];
+        pub_args.extend(self.publisher_args.iter().cloned());
+        let pub_args: Vec<&str> = pub_args.iter().map(String::as_str).collect();
+        let publisher = self.master.python("pub_frames.py", &pub_args).finish(Duration::from_secs(120));
+        assert!(publisher.exited && publisher.status.success(), "pub_frames.py: {}", publisher.stderr);
+        let sent_stamps = lines(&publisher.stdout).iter().filter_map(|l| l["stamp"].as_f64()).collect();
+        std::thread::sleep(Duration::from_millis(1500));
+        let echo = echo.finish(Duration::ZERO);
+        node.sigterm();
+        let t = Instant::now();
+        let node = node.finish(Duration::from_secs(10));
+        let exited_in = t.elapsed();
+        assert!(node.exited, "pepper-kit run did not stop within 10 s of SIGTERM");
+        let mut topics: HashMap<String, Vec<Value>> = HashMap::new();
+        for l in lines(&echo.stdout) {
+            if let Some(topic) = l["topic"].as_str() {
+                topics.entry(topic.to_string()).or_default().push(l["msg"].clone());
+            }
+        }
+        Run {
+            topics,
+            stderr: node.stderr,
+            json: lines(&node.stdout),
+            exited_in,
+            exit_code: node.status.code(),
+            sent_stamps,
+        }
+    }
+}
+
+impl Run {
+    fn msgs(&self, topic: &str) -> &[Value] {
+        self.topics.get(topic).map(Vec::as_slice).unwrap_or_default()
+    }
+
+    fn summary(&self) -> &Value {
+        self.json.iter().rev().find_map(|l| l.get("summary")).unwrap_or_else(|| panic!("no summary: {}", self.stderr))
+    }
+
+    /// The people of the last people_det_msgs message, by ID.
+    fn last_people(&self, topic: &str) -> Vec<Value> {
+        let m = self.msgs(topic).last().unwrap_or_else(|| panic!("nothing on {topic}; node stderr:\n{}", self.stderr));
+        m["people"].as_array().unwrap().clone()
+    }
+}
+
+fn xyz(v: &Value) -> [f64; 3] {
+    [v["x"].as_f64().unwrap(), v["y"].as_f64().unwrap(), v["z"].as_f64().unwrap()]
+}
+
+/// The surface point a published position stands for: `lift.surface_to_centre_m` (0.1 m)
+/// nearer the camera, horizontally.
+fn surface(p: [f64; 3]) -> [f64; 3] {
+    let n = (p[0] * p[0] + p[1] * p[1]).sqrt();
+    [p[0] - 0.1 * p[0] / n, p[1] - 0.1 * p[1] / n, p[2]]
+}
+
+/// People in the photo, as `detect --json` finds them.
+fn detected() -> Vec<Value> {
+    let out = super::common::run(&["detect", "--json", data("images/zidane.jpg").to_str().unwrap()]);
+    assert!(out.status.success());
+    lines(&String::from_utf8_lossy(&out.stdout))[0]["people"].as_array().unwrap().clone()
+}
+
+fn s(v: &[&str]) -> Vec<String> {
+    v.iter().map(|x| x.to_string()).collect()
+}
+
+const OUTPUTS: [&str; 5] = [
+    "/humans/fov:people_det_msgs/HumanDetectionFovArray",
+    "/humans/bodies/tracked:hri_msgs/IdsList",
+    "/pepper_kit/markers:visualization_msgs/MarkerArray",
+    "/tf:tf2_msgs/TFMessage",
+    "/pepper_kit/turned_away:hri_msgs/IdsList",
+];
+
+/// The photo's people, in front of a plane turned 30 degrees, are published on every output
+/// topic with the image stamps, on the plane, facing the way the plane faces.
+#[test]
+fn run_publishes_the_people_of_a_real_photo() {
+    let _one = serial();
+    let plane = Plane { yaw_deg: 30.0, distance_m: 2.5 };
+    let scene = scene_dir(plane);
+    let mut master = Master::start();
+    // rostopic (the real tool) sees our types while the node runs.
+    let run = Live {
+        master: &mut master,
+        node_args: vec![],
+        publisher_args: s(&["--rate", "5", "--count", "30"]),
+        echo_topics: s(&OUTPUTS),
+        master_late: None,
+    }
+    .go(scene.path());
+    let people = detected();
+    assert!(people.len() >= 2, "zidane.jpg has two people: {people:?}");
+
+    // Stamps are the images' own.
+    let fov = run.msgs("/humans/fov");
+    assert!(fov.len() >= 10, "{} messages on /humans/fov; stderr:\n{}", fov.len(), run.stderr);
+    for m in fov {
+        let stamp = m["header"]["stamp"].as_f64().unwrap();
+        assert!(run.sent_stamps.iter().any(|s| (s - stamp).abs() < 1e-6), "stamp {stamp} was never sent");
+        assert_eq!(m["header"]["frame_id"], "camera_link");
+    }
+    let last = run.last_people("/humans/fov");
+    assert_eq!(last.len(), people.len(), "everyone detected is tracked and published");
+    let facing = plane.facing_yaw_deg();
+    let mut ids = Vec::new();
+    let mut gazes = 0;
+    for p in &last {
+        ids.push(format!("b{}", p["person_ID"]));
+        // On the plane (within 3 cm) and facing as it does.
+        let pos = xyz(&p["position"]);
+        assert!(plane.distance_from(surface(pos)).abs() < 0.03, "position {pos:?} is off the plane");
+        let torso = quaternion_yaw_deg(&p["body_orientation"]).expect("torso known");
+        assert!(angle_diff_deg(torso, facing) < 5.0, "torso yaw {torso:.1}, the plane faces {facing:.1}");
+        // The gaze needs both eyes; where it is known, it faces the plane's way too.
+        if let Some(gaze) = quaternion_yaw_deg(&p["head_orientation"]) {
+            gazes += 1;
+            assert!(angle_diff_deg(gaze, facing) < 8.0, "gaze yaw {gaze:.1}, the plane faces {facing:.1}");
+        }
+        // The joints are the detected keypoints (COCO order mapped to the paper's names).
+        let j = &p["body_joints"];
+        let nearest = people
+            .iter()
+            .min_by_key(|d| {
+                let k = &d["keypoints"][0];
+                ((k[0].as_f64().unwrap() - j["nose"]["x"].as_f64().unwrap()).abs() * 10.0) as i64
+            })
+            .unwrap();
+        for (name, coco) in [("nose", 0), ("left_eye", 1), ("right_shoulder", 6), ("left_hip", 11), ("right_ankle", 16)]
+        {
+            let k = &nearest["keypoints"][coco];
+            let (x, y) = (k[0].as_f64().unwrap(), k[1].as_f64().unwrap());
+            assert!((j[name]["x"].as_f64().unwrap() - x.floor()).abs() <= 1.0, "{name} x");
+            assert!((j[name]["y"].as_f64().unwrap() - y.floor()).abs() <= 1.0, "{name} y");
+        }
+    }
+    assert!(gazes >= 1, "nobody's gaze was estimated");
+    // ROS4HRI: the same IDs, and a body frame and a gaze frame per person on /tf.
+    let tracked = run.msgs("/humans/bodies/tracked").last().unwrap();
+    let mut got: Vec<String> = tracked["ids"].as_array().unwrap().iter().map(|v| v.as_str().unwrap().into()).collect();
+    got.sort();
+    ids.sort();
+    assert_eq!(got, ids);
+    let frames: Vec<String> = run
+        .msgs("/tf")
+        .iter()
+        .flat_map(|m| m["transforms"].as_array().unwrap().clone())
+        .map(|t| t["child_frame_id"].as_str().unwrap().to_string())
+        .collect();
+    for p in &last {
+        let id = format!("b{}", p["person_ID"]);
+        assert!(frames.contains(&format!("body_{id}")), "{frames:?}");
+        let gaze_known = quaternion_yaw_deg(&p["head_orientation"]).is_some();
+        assert_eq!(frames.contains(&format!("gaze_{id}")), gaze_known, "gaze_{id} on /tf iff its gaze is known");
+    }
+    // RViz markers: cleared, then skeleton, torso (green), gaze (red), field of view.
+    let markers = run.msgs("/pepper_kit/markers").last().unwrap()["markers"].as_array().unwrap().clone();
+    assert_eq!(markers[0]["action"], 3, "DELETEALL first");
+    let by_ns = |ns: &str| markers.iter().filter(|m| m["ns"] == ns).cloned().collect::<Vec<_>>();
+    assert_eq!(by_ns("skeleton").len(), people.len());
+    assert!(by_ns("torso").iter().all(|m| m["type"] == 0 && m["color"]["g"] == 1.0 && m["color"]["r"] == 0.0));
+    assert!(by_ns("gaze").iter().all(|m| m["type"] == 0 && m["color"]["r"] == 1.0 && m["color"]["g"] == 0.0));
+    assert_eq!(by_ns("fov").len(), people.len());
+    // Turned 30 degrees, everyone still sees the robot.
+    assert_eq!(run.msgs("/pepper_kit/turned_away").last().unwrap()["ids"], serde_json::json!([]));
+    // A clean stop on SIGTERM, with a summary.
+    assert_eq!(run.exit_code, Some(0), "{}", run.stderr);
+    assert!(run.exited_in < Duration::from_secs(2), "took {:?} to stop", run.exited_in);
+    assert!(run.summary()["frames_processed"].as_u64().unwrap() >= 10);
+    assert!(!run.stderr.contains("panicked"), "{}", run.stderr);
+}
+
+/// A node started before its master, 32FC1 depth with bgr8 colour, a namespace and a
+/// remapping, malformed depth messages, and a camera that stops for 4 s then comes back.
+#[test]
+fn run_survives_a_late_master_bad_messages_and_a_camera_that_stops() {
+    let _one = serial();
+    let plane = Plane { yaw_deg: -20.0, distance_m: 3.0 };
+    let scene = scene_dir(plane);
+    let mut master = Master::planned();
+    let run = Live {
+        master: &mut master,
+        node_args: s(&["-v", "__ns:=/robot", "humans/fov:=/people_fov", "__name:=perception"]),
+        publisher_args: s(&[
+            "--prefix",
+            "/robot/camera",
+            "--colour-encoding",
+            "bgr8",
+            "--depth-encoding",
+            "32FC1",
+            "--garbage",
+            "3",
+            "--rate",
+            "5",
+            "--count",
+            "24",
+            "--pause-after",
+            "8",
+            "--pause-s",
+            "4",
+        ]),
+        echo_topics: s(&[
+            "/people_fov:people_det_msgs/HumanDetectionFovArray",
+            "/robot/humans/bodies/tracked:hri_msgs/IdsList",
+            "/robot/perception/markers:visualization_msgs/MarkerArray",
+        ]),
+        master_late: Some(Duration::from_secs(3)),
+    }
+    .go(scene.path());
+    let err = &run.stderr;
+    assert_eq!(err.matches("does not answer").count(), 1, "the late master is said once:\n{err}");
+    assert!(err.contains("connected to the ROS master"), "{err}");
+    assert_eq!(err.matches("bytes of data for").count(), 1, "malformed depth is said once:\n{err}");
+    let back = err.find("frames are back").unwrap_or_else(|| panic!("the camera's return is not said:\n{err}"));
+    assert_eq!(err[..back].matches("is the camera running").count(), 1, "the stop is said once:\n{err}");
+    let summary = run.summary();
+    assert!(summary["messages_refused"].as_u64().unwrap() >= 3, "{summary}");
+    // Frames after the pause were processed too, and metres were read as metres (32FC1).
+    let fov = run.msgs("/people_fov");
+    let pause_end = run.sent_stamps[8];
+    assert!(fov.iter().any(|m| m["header"]["stamp"].as_f64().unwrap() >= pause_end), "nothing after the pause");
+    for p in run.last_people("/people_fov") {
+        let pos = xyz(&p["position"]);
+        assert!(plane.distance_from(surface(pos)).abs() < 0.03, "position {pos:?} is off the plane");
+        let torso = quaternion_yaw_deg(&p["body_orientation"]).expect("torso known");
+        assert!(angle_diff_deg(torso, plane.facing_yaw_deg()) < 5.0, "torso {torso:.1}");
+    }
+    assert!(!run.msgs("/robot/humans/bodies/tracked").is_empty());
+    assert!(!run.msgs("/robot/perception/markers").is_empty(), "~markers is under the node's own name");
+    assert_eq!(run.exit_code, Some(0), "{err}");
+}
+
+/// Unaligned depth (its own camera and the driver's extrinsics), registered per keypoint,
+/// places people where aligned depth does and where the plane is.
+#[test]
+fn unaligned_depth_is_registered_like_aligned_depth() {
+    let _one = serial();
+    let plane = Plane { yaw_deg: 15.0, distance_m: 2.0 };
+    let scene = scene_dir(plane);
+    let mut positions: Vec<Vec<[f64; 3]>> = Vec::new();
+    for unaligned in [false, true] {
+        let mut master = Master::start();
+        let mut publisher_args = s(&["--rate", "5", "--count", "15"]);
+        let mut node_args = vec![];
+        if unaligned {
+            publisher_args.push("--unaligned".into());
+            node_args = s(&["--depth-mode", "unaligned"]);
+        }
+        let run =
+            Live { master: &mut master, node_args, publisher_args, echo_topics: s(&OUTPUTS[..1]), master_late: None }
+                .go(scene.path());
+        let mut people = run.last_people("/humans/fov");
+        people.sort_by_key(|p| (xyz(&p["position"])[1] * 1000.0) as i64);
+        let got: Vec<[f64; 3]> = people.iter().map(|p| xyz(&p["position"])).collect();
+        for p in &got {
+            assert!(plane.distance_from(surface(*p)).abs() < 0.03, "unaligned={unaligned}: {p:?} off the plane");
+        }
+        positions.push(got);
+    }
+    assert_eq!(positions[0].len(), positions[1].len());
+    for (a, b) in positions[0].iter().zip(&positions[1]) {
+        let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+        assert!(d < 0.02, "aligned {a:?} and unaligned {b:?} differ by {d:.3} m");
+    }
+}
+
+/// `rostopic`, the real tool, reads our publications.
+#[test]
+fn rostopic_reads_the_runtime_topics() {
+    let _one = serial();
+    let scene = scene_dir(Plane { yaw_deg: 0.0, distance_m: 2.5 });
+    let master = Master::start();
+    let mut node = master.pepper_kit_run(&["-v"]);
+    let publisher = master.python("pub_frames.py", &[scene.path().to_str().unwrap(), "--rate", "5", "--count", "50"]);
+    let rostopic = |args: &[&str]| {
+        let out =
+            master.env(&mut Command::new("timeout")).args(["20", "/usr/bin/rostopic"]).args(args).output().unwrap();
+        (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned())
+    };
+    // Once people are tracked (three hits), the status says so.
+    let until = Instant::now() + Duration::from_secs(60);
+    let tracking = || {
+        let err = std::fs::read_to_string(master.home.path().join("pepper-kit.0.err")).unwrap_or_default();
+        err.lines().any(|l| l.split_whitespace().rev().nth(1).is_some_and(|n| n.parse::<u32>().is_ok_and(|n| n > 0)))
+    };
+    while !tracking() {
+        assert!(Instant::now() < until && node.child.try_wait().unwrap().is_none(), "the node never tracked anyone");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let (ok, fov) = rostopic(&["echo", "-n", "1", "/humans/fov"]);
+    assert!(ok && fov.contains("person_ID") && fov.contains("body_orientation"), "{fov}");
+    let (ok, kind) = rostopic(&["type", "/humans/fov"]);
+    assert!(ok && kind.trim() == "people_det_msgs/HumanDetectionFovArray", "{kind}");
+    let (_, list) = rostopic(&["list"]);
+    let body = list.lines().find(|l| l.ends_with("/skeleton2d")).unwrap_or_else(|| panic!("no skeleton2d: {list}"));
+    let (ok, skel) = rostopic(&["echo", "-n", "1", body]);
+    assert!(ok && skel.matches("x:").count() == 18, "{skel}");
+    let position = body.replace("/skeleton2d", "/position");
+    let (ok, pos) = rostopic(&["echo", "-n", "1", &position]);
+    assert!(ok && pos.contains("frame_id: \"camera_link\""), "{pos}");
+    let _ = publisher.finish(Duration::from_secs(60));
+    node.sigterm();
+    let out = node.finish(Duration::from_secs(10));
+    assert!(out.exited && out.status.success(), "{}", out.stderr);
+}
