@@ -13,7 +13,7 @@ mod connect;
 mod detect;
 mod facts_cmd;
 mod flash_cmd;
-mod images;
+pub(crate) mod images;
 mod kit_cmd;
 mod model_cmd;
 mod output;
@@ -187,7 +187,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Commands::Flash(cmd) => flash_cmd::run(cmd, &settings, &out),
         Commands::Facts(args) => facts_cmd::run(args, &settings, &out),
         Commands::Provision(args) => provision_cmd::run(args, &settings, &out),
-        Commands::Bag(cmd) => bag_cmd::run(cmd, &out),
+        Commands::Bag(cmd) => bag_cmd::run(cmd, &settings, &out),
     }
 }
 

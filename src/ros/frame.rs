@@ -76,6 +76,19 @@ fn refuse<T>(kind: &'static str, text: String) -> std::result::Result<T, Refusal
     Err(Refusal { kind, text })
 }
 
+/// Refuses an image whose size is not its camera_info's.
+fn check_size(
+    kind: &'static str,
+    image: (&str, &sensor_msgs::Image),
+    info: (&str, &crate::perception::camera::Intrinsics),
+) -> std::result::Result<(), Refusal> {
+    let ((topic, m), (info_topic, i)) = (image, info);
+    if (m.width, m.height) == (i.width, i.height) {
+        return Ok(());
+    }
+    refuse(kind, format!("{topic} is {}x{} but {info_topic} says {}x{}", m.width, m.height, i.width, i.height))
+}
+
 impl FrameProcessor {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
@@ -108,15 +121,7 @@ impl FrameProcessor {
         };
         let di = to_intrinsics(info).or_else(|e| refuse("bad-depth-info", format!("{}: {e}", t.depth_info)))?;
         let iso = to_isometry(ext).or_else(|e| refuse("bad-extrinsics", format!("{}: {e}", t.extrinsics)))?;
-        if (di.width, di.height) != (depth.width, depth.height) {
-            return refuse(
-                "depth-size",
-                format!(
-                    "{} is {}x{} but {} says {}x{}",
-                    t.depth, depth.width, depth.height, t.depth_info, di.width, di.height
-                ),
-            );
-        }
+        check_size("depth-size", (&t.depth, depth), (&t.depth_info, &di))?;
         Ok(Some((di, iso)))
     }
 
@@ -132,15 +137,7 @@ impl FrameProcessor {
             return refuse("no-info", format!("no camera_info on {} yet: frames wait for it", t.colour_info));
         };
         let intrinsics = to_intrinsics(info).or_else(|e| refuse("bad-info", format!("{}: {e}", t.colour_info)))?;
-        if (colour.width, colour.height) != (intrinsics.width, intrinsics.height) {
-            return refuse(
-                "colour-size",
-                format!(
-                    "{} is {}x{} but {} says {}x{}",
-                    t.colour, colour.width, colour.height, t.colour_info, intrinsics.width, intrinsics.height
-                ),
-            );
-        }
+        check_size("colour-size", (&t.colour, colour), (&t.colour_info, &intrinsics))?;
         let rgb = to_rgb(colour).or_else(|e| refuse("colour", format!("{}: {e}", t.colour)))?;
         let depth_image =
             to_depth(depth, self.depth_scale).or_else(|e| refuse("depth", format!("{}: {e}", t.depth)))?;

@@ -8,6 +8,7 @@
 //! - [`node`]: the live node (`pepper-kit run`).
 
 pub mod frame;
+pub mod from_frames;
 pub mod image;
 pub mod msgs;
 pub mod names;

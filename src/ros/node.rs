@@ -20,9 +20,7 @@ use tokio::sync::mpsc;
 
 use super::frame::{Camera, Detect, FrameProcessor, InputTopics};
 use super::image::stamp_secs;
-use super::msgs::{
-    geometry_msgs, hri_msgs, people_det_msgs, realsense2_camera, sensor_msgs, tf2_msgs, visualization_msgs,
-};
+use super::msgs::{geometry_msgs, hri_msgs, people_det_msgs, sensor_msgs, tf2_msgs, visualization_msgs};
 use super::names::RosNames;
 use super::publish::{FrameMessages, MarkerStyle};
 use super::settings::{DepthMode, RosSettings};
@@ -81,10 +79,16 @@ type Arrived<T> = (Instant, T);
 type Inbox = (Pairer<Arrived<sensor_msgs::Image>, Arrived<sensor_msgs::Image>>, Camera);
 
 struct Shared {
-    pairer: Mutex<Inbox>,
+    inbox: Mutex<Inbox>,
     ready: Condvar,
     stop: AtomicBool,
     counters: Counters,
+}
+
+impl Shared {
+    fn inbox(&self) -> std::sync::MutexGuard<'_, Inbox> {
+        self.inbox.lock().expect("no thread panics holding the inbox")
+    }
 }
 
 /// One processed frame, for the publisher task.
@@ -198,6 +202,22 @@ fn lagged(e: &impl std::fmt::Debug) -> Option<u64> {
     format!("{e:?}").strip_prefix("Lagged(")?.strip_suffix(')')?.parse().ok()
 }
 
+/// Subscribes to `topic` and files its messages with `file` in a task of their own.
+async fn subscribe<T, F>(
+    nh: &NodeHandle,
+    topic: &str,
+    queue: usize,
+    shared: &Arc<Shared>,
+    file: F,
+) -> Result<tokio::task::JoinHandle<()>>
+where
+    T: roslibrust::RosMessageType,
+    F: Fn(&Shared, T) + Send + 'static,
+{
+    let sub = nh.subscribe::<T>(topic, queue).await.map_err(|e| node_error(&format!("subscribing to {topic}"), e))?;
+    Ok(tokio::spawn(pump(sub, topic.to_string(), shared.clone(), file)))
+}
+
 /// Files every message of a subscription into the shared state with `file`.
 async fn pump<T, F>(mut sub: roslibrust::ros1::Subscriber<T>, topic: String, shared: Arc<Shared>, file: F)
 where
@@ -209,7 +229,7 @@ where
         match next {
             Ok(msg) => file(&shared, msg),
             Err(e) if lagged(&e).is_some() => {
-                shared.pairer.lock().expect("no thread panics holding the lock").0.dropped += lagged(&e).unwrap_or(0);
+                shared.inbox().0.dropped += lagged(&e).unwrap_or(0);
             }
             Err(e) => {
                 shared.counters.refused.fetch_add(1, Ordering::Relaxed);
@@ -235,7 +255,7 @@ impl Worker {
         let mut any_frame = false;
         loop {
             let job = {
-                let mut guard = shared.pairer.lock().expect("no thread panics holding the lock");
+                let mut guard = shared.inbox();
                 loop {
                     if shared.stop.load(Ordering::Relaxed) {
                         return;
@@ -421,7 +441,7 @@ async fn run_async(
 ) -> Result<Status> {
     let started = Instant::now();
     let shared = Arc::new(Shared {
-        pairer: Mutex::new((Pairer::new(opts.ros.sync_slop_s, 4), Camera::default())),
+        inbox: Mutex::new((Pairer::new(opts.ros.sync_slop_s, 4), Camera::default())),
         ready: Condvar::new(),
         stop: AtomicBool::new(false),
         counters: Counters::default(),
@@ -452,57 +472,25 @@ async fn run_async(
 
     // Subscriptions: the images keep few messages (the pairer holds the rest); the
     // calibration topics are latched by the driver.
-    let sub_err = |t: &str, e| node_error(&format!("subscribing to {t}"), e);
-    let colour = nh
-        .subscribe::<sensor_msgs::Image>(&topics.input.colour, 2)
-        .await
-        .map_err(|e| sub_err(&topics.input.colour, e))?;
-    let depth = nh
-        .subscribe::<sensor_msgs::Image>(&topics.input.depth, 2)
-        .await
-        .map_err(|e| sub_err(&topics.input.depth, e))?;
-    let colour_info = nh
-        .subscribe::<sensor_msgs::CameraInfo>(&topics.input.colour_info, 1)
-        .await
-        .map_err(|e| sub_err(&topics.input.colour_info, e))?;
+    let t = &topics.input;
     let mut tasks = vec![
-        tokio::spawn(pump(colour, topics.input.colour.clone(), shared.clone(), |s: &Shared, m: sensor_msgs::Image| {
+        subscribe(&nh, &t.colour, 2, &shared, |s: &Shared, m: sensor_msgs::Image| {
             s.counters.colour.fetch_add(1, Ordering::Relaxed);
-            s.pairer
-                .lock()
-                .expect("no panics holding the lock")
-                .0
-                .push_colour(stamp_secs(&m.header), (Instant::now(), m));
+            s.inbox().0.push_colour(stamp_secs(&m.header), (Instant::now(), m));
             s.ready.notify_one();
-        })),
-        tokio::spawn(pump(depth, topics.input.depth.clone(), shared.clone(), |s: &Shared, m: sensor_msgs::Image| {
+        })
+        .await?,
+        subscribe(&nh, &t.depth, 2, &shared, |s: &Shared, m: sensor_msgs::Image| {
             s.counters.depth.fetch_add(1, Ordering::Relaxed);
-            s.pairer
-                .lock()
-                .expect("no panics holding the lock")
-                .0
-                .push_depth(stamp_secs(&m.header), (Instant::now(), m));
+            s.inbox().0.push_depth(stamp_secs(&m.header), (Instant::now(), m));
             s.ready.notify_one();
-        })),
-        tokio::spawn(pump(colour_info, topics.input.colour_info.clone(), shared.clone(), |s: &Shared, m| {
-            s.pairer.lock().expect("no panics holding the lock").1.colour_info = Some(m);
-        })),
+        })
+        .await?,
+        subscribe(&nh, &t.colour_info, 1, &shared, |s: &Shared, m| s.inbox().1.colour_info = Some(m)).await?,
     ];
     if opts.ros.depth_mode == DepthMode::Unaligned {
-        let info = nh
-            .subscribe::<sensor_msgs::CameraInfo>(&topics.input.depth_info, 1)
-            .await
-            .map_err(|e| sub_err(&topics.input.depth_info, e))?;
-        let ext = nh
-            .subscribe::<realsense2_camera::Extrinsics>(&topics.input.extrinsics, 1)
-            .await
-            .map_err(|e| sub_err(&topics.input.extrinsics, e))?;
-        tasks.push(tokio::spawn(pump(info, topics.input.depth_info.clone(), shared.clone(), |s: &Shared, m| {
-            s.pairer.lock().expect("no panics holding the lock").1.depth_info = Some(m);
-        })));
-        tasks.push(tokio::spawn(pump(ext, topics.input.extrinsics.clone(), shared.clone(), |s: &Shared, m| {
-            s.pairer.lock().expect("no panics holding the lock").1.extrinsics = Some(m);
-        })));
+        tasks.push(subscribe(&nh, &t.depth_info, 1, &shared, |s: &Shared, m| s.inbox().1.depth_info = Some(m)).await?);
+        tasks.push(subscribe(&nh, &t.extrinsics, 1, &shared, |s: &Shared, m| s.inbox().1.extrinsics = Some(m)).await?);
     }
     let mut outputs = Outputs::new(nh.clone(), topics.clone()).await?;
     tracing::info!(
@@ -550,7 +538,7 @@ async fn run_async(
         let c = shared.counters.colour.load(Ordering::Relaxed);
         let d = shared.counters.depth.load(Ordering::Relaxed);
         let dt = last_at.elapsed().as_secs_f64().max(1e-6);
-        let dropped = shared.pairer.lock().expect("no panics holding the lock").0.dropped;
+        let dropped = shared.inbox().0.dropped;
         totals.frames_processed += window.processed;
         all_latency.extend(&window.latency_ms);
         all_network.extend(&window.network_ms);

@@ -414,3 +414,54 @@ fn rostopic_reads_the_runtime_topics() {
     let out = node.finish(Duration::from_secs(10));
     assert!(out.exited && out.status.success(), "{}", out.stderr);
 }
+
+/// The walkthrough of docs/ros.md: the sample frame folder as a bag, played by the real
+/// `rosbag play` into `pepper-kit run`, and people on `rostopic echo /humans/fov`, facing the
+/// way the sample's plane does (20 degrees off the camera axis).
+#[test]
+fn the_sample_bag_played_by_rosbag_gives_people() {
+    let _one = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("sample.bag");
+    let out = super::common::run(&[
+        "bag",
+        "from-frames",
+        data("ros-sample").to_str().unwrap(),
+        bag.to_str().unwrap(),
+        "--repeat",
+        "10",
+        "--fps",
+        "5",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // Python's rosbag reads what we wrote, with the types and counts of realsense2_camera.
+    let master = Master::start();
+    let info = master.env(&mut Command::new("/usr/bin/rosbag")).args(["info", "--yaml"]).arg(&bag).output().unwrap();
+    let info = String::from_utf8_lossy(&info.stdout);
+    for topic in ["/camera/color/image_raw", "/camera/aligned_depth_to_color/image_raw", "/camera/color/camera_info"] {
+        assert!(info.contains(topic), "{topic} missing: {info}");
+    }
+    assert!(info.contains("messages: 40"), "{info}");
+    let node = master.pepper_kit_run(&[]);
+    let mut rosbag = Command::new("/usr/bin/rosbag");
+    master.env(&mut rosbag).args(["play", "-q", "-l"]).arg(&bag);
+    let rosbag = super::rosenv::Proc::spawn(rosbag, master.home.path(), "rosbag-play");
+    let echo = master
+        .env(&mut Command::new("timeout"))
+        .args(["40", "/usr/bin/rostopic", "echo", "-n", "8", "/humans/fov"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&echo.stdout).into_owned();
+    // The last torso orientation printed: w and z of a rotation about z.
+    let last = text.rfind("body_orientation:").unwrap_or_else(|| panic!("no people on /humans/fov:\n{text}"));
+    let value = |key: &str| -> f64 {
+        text[last..].lines().find_map(|l| l.trim().strip_prefix(key)?.trim().parse().ok()).unwrap_or(f64::NAN)
+    };
+    let yaw = 2.0 * value("z:").atan2(value("w:")).to_degrees();
+    let facing = Plane { yaw_deg: 20.0, distance_m: 2.5 }.facing_yaw_deg();
+    assert!(angle_diff_deg(yaw, facing) < 5.0, "torso yaw {yaw:.1}, the sample faces {facing:.1}:\n{text}");
+    let _ = rosbag.finish(Duration::ZERO);
+    node.sigterm();
+    let node = node.finish(Duration::from_secs(10));
+    assert!(node.exited && node.status.success(), "{}", node.stderr);
+}
