@@ -309,6 +309,56 @@ mod tests {
         }
     }
 
+    /// A person whose keypoint `k` is at pixel (10 k + 5, 20 k + 5) with score k / 20.
+    fn numbered_person() -> Person3D {
+        let mut keypoints = [[0.0f32; 3]; 17];
+        for (k, kp) in keypoints.iter_mut().enumerate() {
+            *kp = [10.0 * k as f32 + 5.0, 20.0 * k as f32 + 5.0, k as f32 / 20.0];
+        }
+        let detection = crate::perception::Person2D { bbox: [0.0, 0.0, 200.0, 400.0], score: 0.9, keypoints };
+        Person3D { detection, keypoints: [None; 17] }
+    }
+
+    #[test]
+    fn skeleton2d_follows_the_message_constants() {
+        use crate::perception::keypoints::KEYPOINT_NAMES;
+        let p = numbered_person();
+        let s = skeleton2d(&p, &std_msgs::Header::default(), 400, 800);
+        assert_eq!(s.skeleton.len(), 18);
+        let coco = |name: &str| KEYPOINT_NAMES.iter().position(|n| *n == name).unwrap() as f32;
+        // Each Skeleton2D constant (from hri_msgs' own .msg file) holds its COCO keypoint.
+        type S = hri_msgs::Skeleton2D;
+        for (index, name) in [
+            (S::NOSE, "nose"),
+            (S::RIGHT_SHOULDER, "right_shoulder"),
+            (S::LEFT_WRIST, "left_wrist"),
+            (S::RIGHT_HIP, "right_hip"),
+            (S::LEFT_ANKLE, "left_ankle"),
+            (S::LEFT_EYE, "left_eye"),
+            (S::RIGHT_EYE, "right_eye"),
+            (S::LEFT_EAR, "left_ear"),
+            (S::RIGHT_EAR, "right_ear"),
+        ] {
+            let k = coco(name);
+            let pt = &s.skeleton[index as usize];
+            assert_eq!((pt.x, pt.y, pt.c), ((10.0 * k + 5.0) / 400.0, (20.0 * k + 5.0) / 800.0, k / 20.0), "{name}");
+        }
+        // The neck is the shoulder midpoint, scored by the weaker shoulder.
+        let (l, r) = (coco("left_shoulder"), coco("right_shoulder"));
+        let neck = &s.skeleton[S::NECK as usize];
+        assert_eq!((neck.x, neck.c), ((10.0 * (l + r) / 2.0 + 5.0) / 400.0, l.min(r) / 20.0));
+    }
+
+    #[test]
+    fn body_joints_carry_the_paper_names() {
+        let p = numbered_person();
+        let j = body_joints(&p, 7, &std_msgs::Header::default());
+        assert_eq!((j.person_ID, j.nose.x, j.left_eye.x, j.right_eye.x), (7, 5, 15, 25));
+        assert_eq!((j.right_shoulder.x, j.left_hip.y, j.right_ankle.y), (65, 225, 325));
+        // chest and neck: the shoulder midpoint (COCO has neither).
+        assert_eq!((j.chest.x, j.neck.x), (60, 60));
+    }
+
     #[test]
     fn joints_are_the_pixel_they_lie_in() {
         let j = joint([12.9, 0.2, 0.7]);
