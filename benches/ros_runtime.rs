@@ -10,7 +10,8 @@
 //! (a latency that grows would mean frames queue up behind); the network's own time is
 //! measured separately on the same image in this process, so the runtime's overhead (ROS
 //! decode, conversion, pairing, the geometric stages, serialisation and publishing) is the
-//! difference.
+//! difference; the decode of the images (before the node's clock starts) and their
+//! conversion are also timed in this process.
 
 use std::net::TcpStream;
 use std::process::{Child, Command, Stdio};
@@ -70,6 +71,35 @@ fn network_median_ms(root: &std::path::Path, rgb: &image::RgbImage) -> f64 {
     percentile(&mut ms, 0.5)
 }
 
+/// Median milliseconds of `f` over `runs` runs.
+fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
+    let mut ms: Vec<f64> = (0..runs)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    percentile(&mut ms, 0.5)
+}
+
+/// The runtime's own work on one frame, in this process: decoding the two image messages
+/// from the wire, converting them, and building and encoding the output messages of a
+/// frame with two people.
+fn own_work_ms(colour: &sensor_msgs::Image, depth: &sensor_msgs::Image) -> Vec<(&'static str, f64)> {
+    use pepper_kit::ros::image::{to_depth, to_rgb};
+    let (cb, db) = (roslibrust_serde_rosmsg::to_vec(colour).unwrap(), roslibrust_serde_rosmsg::to_vec(depth).unwrap());
+    let decode = median_ms(30, || {
+        let c: sensor_msgs::Image = roslibrust_serde_rosmsg::from_slice(&cb).unwrap();
+        let d: sensor_msgs::Image = roslibrust_serde_rosmsg::from_slice(&db).unwrap();
+        std::hint::black_box((c, d));
+    });
+    let convert = median_ms(30, || {
+        std::hint::black_box((to_rgb(colour).unwrap(), to_depth(depth, 0.001).unwrap()));
+    });
+    vec![("decode colour + depth messages (4.6 MB)", decode), ("convert to RGB and depth", convert)]
+}
+
 fn main() {
     let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     assert!(std::path::Path::new("/usr/bin/rosmaster").exists(), "needs rosmaster: run bash tests/setup.sh");
@@ -103,6 +133,7 @@ fn main() {
         .spawn()
         .unwrap();
 
+    let mut own_work = Vec::new();
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
     let phases = rt.block_on(async {
         let nh = NodeHandle::new(&uri, "/bench_camera").await.unwrap();
@@ -134,6 +165,7 @@ fn main() {
         };
         let mut colour_msg = image("rgb8", w * 3, rgb.as_raw().clone());
         let mut depth_msg = image("16UC1", w * 2, (0..w * h).flat_map(|_| 2500u16.to_le_bytes()).collect());
+        own_work = own_work_ms(&colour_msg, &depth_msg);
         // Let the node connect, and warm it up.
         tokio::time::sleep(Duration::from_secs(3)).await;
         let mut phases = Vec::new();
@@ -194,6 +226,18 @@ fn main() {
         .unwrap_or_default();
 
     println!("network alone (YOLO11n-pose, CPU, this process): median {network_ms:.1} ms");
+    for (what, ms) in &own_work {
+        println!("{what}: median {ms:.2} ms ({:.1} % of the network)", ms / network_ms * 100.0);
+    }
+    let processing = summary["processing_ms_mean"].as_f64().unwrap_or(f64::NAN);
+    let network_in_node = summary["network_ms_mean"].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "in the node: pair taken to published {processing:.1} ms, of which the network {network_in_node:.1} ms: own work {:.1} ms ({:.1} %); with the decode before it, {:.1} % of the network",
+        processing - network_in_node,
+        (processing - network_in_node) / network_in_node * 100.0,
+        (processing - network_in_node + own_work[0].1) / network_in_node * 100.0,
+    );
+
     println!(
         "node's own figures: arrival-to-publish mean {:.1} ms, of which the network {:.1} ms; {} frames processed, {} dropped",
         summary["latency_ms_mean"].as_f64().unwrap_or(f64::NAN),

@@ -58,6 +58,9 @@ pub struct Status {
     /// From the later of the pair's arrival to its messages being published, milliseconds.
     pub latency_ms_mean: Option<f64>,
     pub latency_ms_max: Option<f64>,
+    /// From the worker taking the pair to its messages being published, milliseconds: the
+    /// network plus the runtime's own work (conversion, the geometric stages, publishing).
+    pub processing_ms_mean: Option<f64>,
     /// The network's share of that, milliseconds.
     pub network_ms_mean: Option<f64>,
     pub people_tracked: usize,
@@ -95,6 +98,8 @@ impl Shared {
 struct Published {
     messages: FrameMessages,
     arrived: Instant,
+    /// When the worker took the pair.
+    taken: Instant,
     network: Duration,
     people: usize,
 }
@@ -301,11 +306,17 @@ impl Worker {
                 );
             }
             (last_frame, any_frame, stopped_said) = (Instant::now(), true, false);
+            let taken = Instant::now();
             match self.frames.process(&colour, &depth, &camera) {
                 Ok(f) => {
                     let arrived = colour_at.max(depth_at);
-                    let published =
-                        Published { messages: f.messages, arrived, network: f.network, people: f.state.people.len() };
+                    let published = Published {
+                        messages: f.messages,
+                        arrived,
+                        taken,
+                        network: f.network,
+                        people: f.state.people.len(),
+                    };
                     if out.send(published).is_err() {
                         return;
                     }
@@ -407,6 +418,7 @@ impl Outputs {
 struct Window {
     processed: u64,
     latency_ms: Vec<f64>,
+    processing_ms: Vec<f64>,
     network_ms: Vec<f64>,
     people: usize,
 }
@@ -534,6 +546,7 @@ async fn run_async(
     let (mut last_colour, mut last_depth, mut last_at) = (0u64, 0u64, Instant::now());
     let mut all_latency: Vec<f64> = Vec::new();
     let mut all_network: Vec<f64> = Vec::new();
+    let mut all_processing: Vec<f64> = Vec::new();
     let mut status_of = |window: &mut Window, totals: &mut Status, final_line: bool| {
         let c = shared.counters.colour.load(Ordering::Relaxed);
         let d = shared.counters.depth.load(Ordering::Relaxed);
@@ -542,8 +555,12 @@ async fn run_async(
         totals.frames_processed += window.processed;
         all_latency.extend(&window.latency_ms);
         all_network.extend(&window.network_ms);
-        let (lat, net) =
-            if final_line { (&all_latency, &all_network) } else { (&window.latency_ms, &window.network_ms) };
+        all_processing.extend(&window.processing_ms);
+        let (lat, net, proc) = if final_line {
+            (&all_latency, &all_network, &all_processing)
+        } else {
+            (&window.latency_ms, &window.network_ms, &window.processing_ms)
+        };
         let status = Status {
             uptime_s: started.elapsed().as_secs_f64(),
             colour_hz: if final_line {
@@ -566,6 +583,7 @@ async fn run_async(
             messages_refused: shared.counters.refused.load(Ordering::Relaxed),
             latency_ms_mean: mean(lat),
             latency_ms_max: lat.iter().copied().reduce(f64::max),
+            processing_ms_mean: mean(proc),
             network_ms_mean: mean(net),
             people_tracked: window.people,
             naoqi_prefix: naoqi.clone(),
@@ -582,6 +600,7 @@ async fn run_async(
                 window.processed += 1;
                 window.latency_ms.push(p.arrived.elapsed().as_secs_f64() * 1e3);
                 window.network_ms.push(p.network.as_secs_f64() * 1e3);
+                window.processing_ms.push(p.taken.elapsed().as_secs_f64() * 1e3);
                 window.people = p.people;
             }
             Ok(None) => break,
