@@ -53,6 +53,12 @@ fn message_md5_sums_are_what_ros_computes() {
     for (t, md5) in &ours {
         assert_eq!(theirs.get(*t).map(String::as_str), Some(*md5), "{t}");
     }
+    // And `rosmsg md5`, the command-line tool, agrees for the three packages we ship.
+    for t in ["people_det_msgs/HumanDetectionFovArray", "hri_msgs/Skeleton2D", "realsense2_camera/Extrinsics"] {
+        let out = Command::new("/usr/bin/rosmsg").env("PYTHONPATH", python_msgs()).args(["md5", t]).output().unwrap();
+        let md5 = String::from_utf8_lossy(&out.stdout).trim().to_string();
+        assert_eq!(Some(md5.as_str()), ours.iter().find(|(n, _)| *n == t).map(|(_, m)| *m), "rosmsg md5 {t}");
+    }
     // realsense-ros's own generated code gives this sum for its Extrinsics (ros1-legacy).
     assert_eq!(realsense2_camera::Extrinsics::DESCRIPTION.md5sum, "3627b43073f4cd5dd6dc179a49eda2ad");
     // The standard messages are Debian's files, byte for byte.
@@ -464,4 +470,26 @@ fn the_sample_bag_played_by_rosbag_gives_people() {
     node.sigterm();
     let node = node.finish(Duration::from_secs(10));
     assert!(node.exited && node.status.success(), "{}", node.stderr);
+}
+
+/// Bad ROS arguments and a bad master URI are refused before anything starts.
+#[test]
+fn run_refuses_bad_ros_arguments() {
+    for (args, env, needle) in [
+        (vec!["run", "camera"], None, "expected KEY:=VALUE"),
+        (vec!["run", "__node:=x"], None, "unknown special key"),
+        (vec!["run", "a:=1b"], None, "not a legal ROS name"),
+        (vec!["run"], Some("localhost:11311"), "is not an http:// URI"),
+    ] {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_pepper-kit"));
+        cmd.args(&args).current_dir(root()).env_remove("PEPPER_KIT_CONFIG");
+        match env {
+            Some(uri) => cmd.env("ROS_MASTER_URI", uri),
+            None => cmd.env_remove("ROS_MASTER_URI"),
+        };
+        let out = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle) && err.contains("hint:"), "{args:?}: {err}");
+    }
 }
