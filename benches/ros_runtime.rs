@@ -218,6 +218,7 @@ fn main() {
     }
     let _ = node.wait();
     let _ = master.kill();
+    let _ = master.wait();
     let summary: serde_json::Value = std::fs::read_to_string(&node_out)
         .unwrap()
         .lines()
