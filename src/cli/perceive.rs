@@ -1,9 +1,10 @@
 //! `pepper-kit perceive`: the perception runtime offline, on a frame folder, either running
-//! the network on the colour frames or replaying recorded detections (`--detections`).
+//! the network on the colour frames or replaying recorded detections (`--detections`), or on a
+//! ROS1 bag (`--bag`, through the live node's pipeline; `--out-bag` adds the output topics).
 
 use std::path::PathBuf;
 
-use clap::Args;
+use clap::{ArgGroup, Args};
 
 use super::images::{read_rgb, write_atomic};
 use super::{ModelArgs, Output};
@@ -14,23 +15,35 @@ use crate::perception::depth::DepthImage;
 use crate::perception::frames::OutputFrame;
 use crate::perception::pipeline::{FrameState, PerceiveParams, Perceiver};
 use crate::recording::{FrameFolder, read_detections};
+use crate::ros::replay::{ReplayOptions, ReplaySummary, replay};
+use crate::ros::settings::DepthMode;
 
 #[derive(Debug, Args)]
+#[command(group(ArgGroup::new("input").required(true).args(["frames", "bag"])))]
 pub struct PerceiveArgs {
     /// Frame folder: camera_info.yaml, depth/NNNNNN.png (or .pfm), color/NNNNNN.jpg (or .png).
     #[arg(long, value_name = "DIR")]
-    pub frames: PathBuf,
+    pub frames: Option<PathBuf>,
+    /// A ROS1 bag with the camera topics of the [ros] settings (root namespace), run through the live node's pipeline.
+    #[arg(long, value_name = "FILE.bag")]
+    pub bag: Option<PathBuf>,
+    /// With --bag: write a new bag holding every input message and the output topics (/humans/fov, /tf, ...).
+    #[arg(long, value_name = "OUT.bag", requires = "bag")]
+    pub out_bag: Option<PathBuf>,
+    /// With --bag: depth aligned to colour, or in its own camera [default: ros.depth_mode].
+    #[arg(long, value_enum, requires = "bag")]
+    pub depth_mode: Option<DepthMode>,
     /// Replay these detections (JSON lines) instead of running the network.
-    #[arg(long, value_name = "FILE.jsonl")]
+    #[arg(long, value_name = "FILE.jsonl", conflicts_with = "bag")]
     pub detections: Option<PathBuf>,
-    /// Camera extrinsics (pose of camera_link in base_link, YAML): report people in base_link.
+    /// Camera extrinsics (pose of camera_link in base_link, YAML): report people in base_link [with --bag, default: ros.extrinsics].
     #[arg(long, value_name = "FILE")]
     pub extrinsics: Option<PathBuf>,
     /// Frame rate used for stamps when the folder has no stamps.txt.
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
     /// Write each frame with skeletons, torso (green) and gaze (red) arrows and the field of view.
-    #[arg(long, value_name = "DIR")]
+    #[arg(long, value_name = "DIR", conflicts_with = "bag")]
     pub annotate: Option<PathBuf>,
     /// Radius of the depth search around a keypoint, pixels [default: lift.radius_px, 5].
     #[arg(long)]
@@ -93,8 +106,15 @@ pub fn run(args: PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<
     if args.fps.is_nan() || args.fps <= 0.0 {
         return Err(Error::usage(format!("--fps {} must be positive", args.fps)));
     }
+    if let Some(m) = args.depth_mode {
+        settings.ros.depth_mode = m;
+    }
     settings.validate().map_err(Error::usage)?;
-    let folder = FrameFolder::open(&args.frames, args.fps)?;
+    if let Some(bag) = &args.bag {
+        return run_bag(bag, &args, settings, out);
+    }
+    let dir = args.frames.as_ref().ok_or_else(|| Error::usage("give --frames DIR or --bag FILE.bag"))?;
+    let folder = FrameFolder::open(dir, args.fps)?;
     let frame = match &args.extrinsics {
         Some(path) => OutputFrame::from_extrinsics_file(path)?,
         None => OutputFrame::default(),
@@ -159,5 +179,47 @@ pub fn run(args: PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<
         out.record(&state);
         out.text(summary(&state));
     }
+    Ok(())
+}
+
+fn bag_summary(s: &ReplaySummary) -> String {
+    let mut text = format!(
+        "{} pairs processed ({} colour, {} depth images), {} frames dropped, {} messages refused",
+        s.pairs_processed, s.colour_messages, s.depth_messages, s.frames_dropped, s.messages_refused
+    );
+    for r in &s.refusals {
+        text.push_str(&format!("\n    refused {}x: {}", r.count, r.text));
+    }
+    if let Some(p) = &s.out_bag {
+        text.push_str(&format!("\nwrote {} ({} messages)", p.display(), s.messages_written));
+    }
+    text
+}
+
+/// `perceive --bag`: the live node's pipeline on a recorded bag.
+fn run_bag(bag: &std::path::Path, args: &PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<()> {
+    let frame = match args.extrinsics.as_ref().or(settings.ros.extrinsics.as_ref()) {
+        Some(path) => OutputFrame::from_extrinsics_file(path)?,
+        None => OutputFrame::default(),
+    };
+    let opts = ReplayOptions {
+        ros: settings.ros.clone(),
+        params: PerceiveParams {
+            lift: settings.lift.clone(),
+            orient: settings.orient.clone(),
+            track: settings.track.clone(),
+            fov: settings.fov.clone(),
+        },
+        frame,
+        depth_scale: settings.lift.depth_scale,
+        out_bag: args.out_bag.clone(),
+    };
+    let detector = args.model.detector(settings)?;
+    let summary = replay(bag, &opts, Box::new(detector), &mut |p| {
+        out.record(&p.state);
+        out.text(summary(&p.state));
+    })?;
+    out.record(&serde_json::json!({ "summary": summary }));
+    out.text(bag_summary(&summary));
     Ok(())
 }

@@ -5,7 +5,9 @@
 //! - [`image`]: `sensor_msgs/Image` and `CameraInfo` to the perception stages' types;
 //! - [`sync`]: pairing colour and depth by stamp, keeping only the newest pair;
 //! - [`publish`]: the output messages of one frame (people_det_msgs, ROS4HRI, TF, markers);
-//! - [`node`]: the live node (`pepper-kit run`).
+//! - [`frame`]: one colour/depth pair through the pipeline, shared by the live node and the replay;
+//! - [`node`]: the live node (`pepper-kit run`);
+//! - [`replay`]: the pipeline on a recorded bag (`pepper-kit perceive --bag`).
 
 pub mod frame;
 pub mod image;
@@ -13,5 +15,6 @@ pub mod msgs;
 pub mod names;
 pub mod node;
 pub mod publish;
+pub mod replay;
 pub mod settings;
 pub mod sync;

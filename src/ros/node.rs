@@ -109,20 +109,21 @@ impl Once {
     }
 }
 
-/// The topics of the node, resolved.
+/// The topics of the node, resolved (also the output topics of `perceive --out-bag`).
 #[derive(Clone, Debug)]
-struct Topics {
-    input: InputTopics,
-    fov: String,
-    tracked: String,
-    bodies: String,
-    tf: String,
-    markers: String,
-    turned_away: String,
+pub struct Topics {
+    pub input: InputTopics,
+    pub fov: String,
+    pub tracked: String,
+    /// The prefix of the per-body topics (`<bodies>/<id>/skeleton2d`, `.../position`).
+    pub bodies: String,
+    pub tf: String,
+    pub markers: String,
+    pub turned_away: String,
 }
 
 impl Topics {
-    fn new(ros: &RosSettings, n: &RosNames) -> Self {
+    pub fn new(ros: &RosSettings, n: &RosNames) -> Self {
         Topics {
             input: input_topics(ros, n),
             fov: n.resolve("humans/fov"),
