@@ -4,6 +4,7 @@
 //! prusa-slicer, battery budget).
 
 mod bag;
+mod bag_perceive;
 mod battery;
 mod bom;
 mod cad;

@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 use roslibrust::RosMessageType;
 use serde_json::Value;
 
-use super::common::{data, root};
-use super::ros_scene::{self, Plane, angle_diff_deg, quaternion_yaw_deg};
+use super::common::root;
+use super::ros_scene::{Plane, angle_diff_deg, detected, quaternion_yaw_deg, scene_dir, surface, xyz};
 use super::rosenv::{Master, lines, python_msgs, require_ros, serial};
 use pepper_kit::ros::msgs::{
     geometry_msgs, hri_msgs, people_det_msgs, realsense2_camera, sensor_msgs, std_msgs, tf2_msgs, visualization_msgs,
@@ -88,12 +88,6 @@ struct Live<'a> {
     master_late: Option<Duration>,
 }
 
-fn scene_dir(plane: Plane) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    ros_scene::write(dir.path(), &data("images/zidane.jpg"), plane);
-    dir
-}
-
 impl Live<'_> {
     fn go(self, scene: &std::path::Path) -> Run {
         let node_args: Vec<&str> = self.node_args.iter().map(String::as_str).collect();
@@ -151,24 +145,6 @@ impl Run {
         let m = self.msgs(topic).last().unwrap_or_else(|| panic!("nothing on {topic}; node stderr:\n{}", self.stderr));
         m["people"].as_array().unwrap().clone()
     }
-}
-
-fn xyz(v: &Value) -> [f64; 3] {
-    [v["x"].as_f64().unwrap(), v["y"].as_f64().unwrap(), v["z"].as_f64().unwrap()]
-}
-
-/// The surface point a published position stands for: `lift.surface_to_centre_m` (0.1 m)
-/// nearer the camera, horizontally.
-fn surface(p: [f64; 3]) -> [f64; 3] {
-    let n = (p[0] * p[0] + p[1] * p[1]).sqrt();
-    [p[0] - 0.1 * p[0] / n, p[1] - 0.1 * p[1] / n, p[2]]
-}
-
-/// People in the photo, as `detect --json` finds them.
-fn detected() -> Vec<Value> {
-    let out = super::common::run(&["detect", "--json", data("images/zidane.jpg").to_str().unwrap()]);
-    assert!(out.status.success());
-    lines(&String::from_utf8_lossy(&out.stdout))[0]["people"].as_array().unwrap().clone()
 }
 
 fn s(v: &[&str]) -> Vec<String> {

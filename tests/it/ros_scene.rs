@@ -105,6 +105,36 @@ pub fn write(dir: &Path, photo: &Path, plane: Plane) -> PathBuf {
     dir.to_path_buf()
 }
 
+/// The scene of zidane.jpg (two people) before `plane`, in a temporary folder.
+pub fn scene_dir(plane: Plane) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), &super::common::data("images/zidane.jpg"), plane);
+    dir
+}
+
+/// People in the photo, as `detect --json` finds them.
+pub fn detected() -> Vec<serde_json::Value> {
+    let photo = super::common::data("images/zidane.jpg");
+    let out = super::common::run(&["detect", "--json", photo.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", super::common::stderr(&out));
+    super::common::json_lines(&out)[0]["people"].as_array().unwrap().clone()
+}
+
+/// A point given as `{"x", "y", "z"}` (a ROS message's) or as `[x, y, z]` (a FrameState's).
+pub fn xyz(v: &serde_json::Value) -> [f64; 3] {
+    match v.as_array() {
+        Some(a) => [a[0].as_f64().unwrap(), a[1].as_f64().unwrap(), a[2].as_f64().unwrap()],
+        None => [v["x"].as_f64().unwrap(), v["y"].as_f64().unwrap(), v["z"].as_f64().unwrap()],
+    }
+}
+
+/// The surface point a published position stands for: `lift.surface_to_centre_m` (0.1 m)
+/// nearer the camera, horizontally.
+pub fn surface(p: [f64; 3]) -> [f64; 3] {
+    let n = (p[0] * p[0] + p[1] * p[1]).sqrt();
+    [p[0] - 0.1 * p[0] / n, p[1] - 0.1 * p[1] / n, p[2]]
+}
+
 /// The yaw (degrees) of a `geometry_msgs/Quaternion` JSON object about z.
 pub fn quaternion_yaw_deg(q: &serde_json::Value) -> Option<f64> {
     let (w, z) = (q["w"].as_f64()?, q["z"].as_f64()?);

@@ -1,0 +1,168 @@
+#!/usr/bin/python3
+"""Bags of a RealSense-like camera, written by ROS's own Python rosbag, from the scene folder the
+Rust tests write (tests/it/ros_scene.rs: meta.json and the raw pixel files it names), and the
+reading of `perceive --out-bag`'s bags with the generated message classes.
+
+  scene_bag.py write DIR OUT.bag [--compression none|bz2|lz4] [--count N] [--rate HZ]
+                     [--unaligned] [--depth-encoding 16UC1|32FC1] [--colour-encoding rgb8|yuv422]
+                     [--no-depth]
+      Per frame: colour (and depth, with the same header stamp, 1 ms later in bag time) and the
+      colour camera_info; unaligned adds depth/camera_info per frame and the depth-to-colour
+      extrinsics once, latched (as realsense2_camera does). Prints {"topics": {topic: count}}.
+  scene_bag.py read BAG
+      Prints one JSON object: "connections" {topic: {type, md5sum, latching, callerid}},
+      "counts" {topic: n}, "fov" (the /humans/fov messages deserialized with the generated
+      people_det_msgs class, also checked against rosbag's own classes built from the stored
+      definition) and "class_md5" (the generated class's MD5 sum).
+Run with /usr/bin/python3 and the generated classes on PYTHONPATH.
+"""
+import argparse
+import json
+import os
+import struct
+import sys
+
+import rosbag
+import rospy
+from sensor_msgs.msg import CameraInfo, Image
+
+BASE = 1700000000
+
+
+def info_msg(d, frame_id, stamp):
+    m = CameraInfo()
+    m.header.frame_id = frame_id
+    m.header.stamp = stamp
+    m.width, m.height = d["width"], d["height"]
+    m.distortion_model = "plumb_bob"
+    m.D = d.get("D", [0.0] * 5)
+    m.K = d["K"]
+    m.R = [1, 0, 0, 0, 1, 0, 0, 0, 1]
+    k = d["K"]
+    m.P = [k[0], 0, k[2], 0, 0, k[4], k[5], 0, 0, 0, 1, 0]
+    return m
+
+
+def image_msg(w, h, encoding, data, frame_id, stamp):
+    m = Image()
+    m.header.frame_id = frame_id
+    m.header.stamp = stamp
+    m.width, m.height, m.encoding = w, h, encoding
+    m.is_bigendian = 0
+    m.step = len(data) // h
+    m.data = data
+    return m
+
+
+def write(a):
+    meta = json.load(open(os.path.join(a.dir, "meta.json")))
+    w, h = meta["width"], meta["height"]
+    rgb = open(os.path.join(a.dir, meta["colour_file"]), "rb").read()
+    if a.colour_encoding == "yuv422":
+        rgb = rgb[: w * h * 2]  # the size of a YUV 4:2:2 image; the contents do not matter
+    depth = meta["unaligned" if a.unaligned else "aligned"]
+    n = depth["width"] * depth["height"]
+    metres = struct.unpack("<%df" % n, open(os.path.join(a.dir, depth["file"]), "rb").read())
+    if a.depth_encoding == "16UC1":
+        depth_bytes = struct.pack("<%dH" % n, *[int(round(m * 1000.0)) if m > 0 else 0 for m in metres])
+    else:
+        depth_bytes = struct.pack("<%df" % n, *metres)
+    p = "/camera"
+    depth_topic = p + ("/depth/image_rect_raw" if a.unaligned else "/aligned_depth_to_color/image_raw")
+    depth_frame = "camera_depth_optical_frame" if a.unaligned else "camera_color_optical_frame"
+    latched = {"callerid": "/camera/realsense2_camera", "latching": "1"}
+    counts = {}
+
+    def put(bag, topic, msg, t, header=None):
+        if header is not None:
+            header = dict(header, topic=topic, type=msg._type, md5sum=msg._md5sum, message_definition=msg._full_text)
+        bag.write(topic, msg, t, connection_header=header)
+        counts[topic] = counts.get(topic, 0) + 1
+
+    with rosbag.Bag(a.out, "w", compression=a.compression) as bag:
+        t0 = rospy.Time(BASE, 0)
+        if a.unaligned:
+            from realsense2_camera.msg import Extrinsics
+            e = Extrinsics()
+            e.header.frame_id = "depth_to_color_extrinsics"
+            e.rotation = meta["extrinsics"]["rotation"]
+            e.translation = meta["extrinsics"]["translation"]
+            put(bag, p + "/extrinsics/depth_to_color", e, t0, latched)
+        for i in range(a.count):
+            stamp = rospy.Time(BASE, 0) + rospy.Duration.from_sec((i + 1) / a.rate)
+            put(bag, p + "/color/camera_info", info_msg(meta["colour_info"], "camera_color_optical_frame", stamp),
+                stamp)
+            if a.unaligned:
+                put(bag, p + "/depth/camera_info", info_msg(depth["info"], depth_frame, stamp), stamp)
+            put(bag, p + "/color/image_raw",
+                image_msg(w, h, a.colour_encoding, rgb, "camera_color_optical_frame", stamp), stamp)
+            if not a.no_depth:
+                put(bag, depth_topic,
+                    image_msg(depth["width"], depth["height"], a.depth_encoding, depth_bytes, depth_frame, stamp),
+                    stamp + rospy.Duration(0, 1000000))
+    return {"topics": counts}
+
+
+def read(path):
+    from people_det_msgs.msg import HumanDetectionFovArray
+    out = {"connections": {}, "counts": {}, "fov": [], "class_md5": HumanDetectionFovArray._md5sum}
+    with rosbag.Bag(path) as bag:
+        for c in bag._connections.values():
+            out["connections"][c.topic] = {
+                "type": c.datatype,
+                "md5sum": c.md5sum,
+                "latching": c.header.get("latching", b"0") in (b"1", "1"),
+                "callerid": (c.header.get("callerid") or b"").decode()
+                if isinstance(c.header.get("callerid"), bytes) else c.header.get("callerid"),
+            }
+        for topic, raw, t in bag.read_messages(raw=True):
+            out["counts"][topic] = out["counts"].get(topic, 0) + 1
+            if topic != "/humans/fov":
+                continue
+            datatype, data, md5sum = raw[0], raw[1], raw[2]
+            assert datatype == "people_det_msgs/HumanDetectionFovArray", datatype
+            msg = HumanDetectionFovArray()
+            msg.deserialize(data)
+            out["fov"].append({
+                "time": t.to_sec(),
+                "md5sum": md5sum,
+                "stamp": msg.header.stamp.to_sec(),
+                "frame_id": msg.header.frame_id,
+                "people": [{
+                    "person_ID": q.person_ID,
+                    "position": {"x": q.position.x, "y": q.position.y, "z": q.position.z},
+                    "body_orientation": {"x": q.body_orientation.x, "y": q.body_orientation.y,
+                                         "z": q.body_orientation.z, "w": q.body_orientation.w},
+                } for q in msg.people],
+            })
+        # rosbag's own classes, generated from the stored definition, read the same messages.
+        dynamic = [m for _, m, _ in bag.read_messages(topics=["/humans/fov"])]
+        assert len(dynamic) == len(out["fov"])
+        for d, f in zip(dynamic, out["fov"]):
+            assert d._md5sum == HumanDetectionFovArray._md5sum, d._md5sum
+            assert [q.person_ID for q in d.people] == [q["person_ID"] for q in f["people"]]
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    w = sub.add_parser("write")
+    w.add_argument("dir")
+    w.add_argument("out")
+    w.add_argument("--compression", default="none", choices=["none", "bz2", "lz4"])
+    w.add_argument("--count", type=int, default=12)
+    w.add_argument("--rate", type=float, default=10.0)
+    w.add_argument("--unaligned", action="store_true")
+    w.add_argument("--depth-encoding", default="16UC1")
+    w.add_argument("--colour-encoding", default="rgb8")
+    w.add_argument("--no-depth", action="store_true")
+    r = sub.add_parser("read")
+    r.add_argument("bag")
+    a = ap.parse_args()
+    json.dump(write(a) if a.cmd == "write" else read(a.bag), sys.stdout)
+    print()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
