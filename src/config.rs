@@ -130,6 +130,16 @@ pub struct Settings {
 }
 
 impl Settings {
+    /// The settings of the geometric stages (lift, orient, track, field of view).
+    pub fn perceive_params(&self) -> crate::perception::pipeline::PerceiveParams {
+        crate::perception::pipeline::PerceiveParams {
+            lift: self.lift.clone(),
+            orient: self.orient.clone(),
+            track: self.track.clone(),
+            fov: self.fov.clone(),
+        }
+    }
+
     /// Parses a settings file's text; `path` names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Self> {
         let settings: Settings = toml::from_str(text).map_err(|e| {

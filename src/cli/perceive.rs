@@ -13,7 +13,7 @@ use crate::error::{Error, Result};
 use crate::perception::annotate::{depth_picture, draw_frame};
 use crate::perception::depth::DepthImage;
 use crate::perception::frames::OutputFrame;
-use crate::perception::pipeline::{FrameState, PerceiveParams, Perceiver};
+use crate::perception::pipeline::{FrameState, Perceiver};
 use crate::recording::{FrameFolder, read_detections};
 use crate::ros::replay::{ReplayOptions, ReplaySummary, replay};
 use crate::ros::settings::DepthMode;
@@ -119,12 +119,7 @@ pub fn run(args: PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<
         Some(path) => OutputFrame::from_extrinsics_file(path)?,
         None => OutputFrame::default(),
     };
-    let params = PerceiveParams {
-        lift: settings.lift.clone(),
-        orient: settings.orient.clone(),
-        track: settings.track.clone(),
-        fov: settings.fov.clone(),
-    };
+    let params = settings.perceive_params();
     let intrinsics = folder.intrinsics;
     let mut perceiver = Perceiver::new(params, intrinsics, frame.clone());
     let scale = settings.lift.depth_scale;
@@ -204,12 +199,7 @@ fn run_bag(bag: &std::path::Path, args: &PerceiveArgs, settings: &mut Settings, 
     };
     let opts = ReplayOptions {
         ros: settings.ros.clone(),
-        params: PerceiveParams {
-            lift: settings.lift.clone(),
-            orient: settings.orient.clone(),
-            track: settings.track.clone(),
-            fov: settings.fov.clone(),
-        },
+        params: settings.perceive_params(),
         frame,
         depth_scale: settings.lift.depth_scale,
         out_bag: args.out_bag.clone(),

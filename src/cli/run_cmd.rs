@@ -12,7 +12,6 @@ use super::{ModelArgs, Output};
 use crate::config::Settings;
 use crate::error::{Error, Result};
 use crate::perception::frames::OutputFrame;
-use crate::perception::pipeline::PerceiveParams;
 use crate::ros::names::RosNames;
 use crate::ros::node::{self, NodeOptions, Status};
 use crate::ros::settings::DepthMode;
@@ -93,12 +92,7 @@ pub fn run(args: RunArgs, settings: &mut Settings, out: &Output) -> Result<()> {
         ros: settings.ros.clone(),
         names,
         master_uri,
-        params: PerceiveParams {
-            lift: settings.lift.clone(),
-            orient: settings.orient.clone(),
-            track: settings.track.clone(),
-            fov: settings.fov.clone(),
-        },
+        params: settings.perceive_params(),
         frame,
         depth_scale: settings.lift.depth_scale,
     };

@@ -43,6 +43,27 @@ def image_msg(w, h, encoding, data, frame_id):
     return m
 
 
+def load_scene(folder, unaligned, colour_encoding, depth_encoding):
+    """The scene folder's meta.json, colour bytes (rgb8, bgr8, or the first bytes of the photo in
+    the size of a yuv422 image), depth description and depth bytes (16UC1 mm or 32FC1 m)."""
+    meta = json.load(open(os.path.join(folder, "meta.json")))
+    rgb = open(os.path.join(folder, meta["colour_file"]), "rb").read()
+    if colour_encoding == "bgr8":
+        b = bytearray(rgb)
+        b[0::3], b[2::3] = rgb[2::3], rgb[0::3]
+        rgb = bytes(b)
+    elif colour_encoding == "yuv422":
+        rgb = rgb[: meta["width"] * meta["height"] * 2]
+    depth = meta["unaligned" if unaligned else "aligned"]
+    metres = struct.unpack("<%df" % (depth["width"] * depth["height"]),
+                           open(os.path.join(folder, depth["file"]), "rb").read())
+    if depth_encoding == "16UC1":
+        depth_bytes = struct.pack("<%dH" % len(metres), *[int(round(m * 1000.0)) if m > 0 else 0 for m in metres])
+    else:
+        depth_bytes = struct.pack("<%df" % len(metres), *metres)
+    return meta, rgb, depth, depth_bytes
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("dir")
@@ -56,20 +77,7 @@ def main():
     ap.add_argument("--depth-encoding", default="16UC1")
     ap.add_argument("--garbage", type=int, default=0)
     a = ap.parse_args()
-    meta = json.load(open(os.path.join(a.dir, "meta.json")))
-    rgb = open(os.path.join(a.dir, meta["colour_file"]), "rb").read()
-    if a.colour_encoding == "bgr8":
-        b = bytearray(rgb)
-        b[0::3], b[2::3] = rgb[2::3], rgb[0::3]
-        rgb = bytes(b)
-    kind = "unaligned" if a.unaligned else "aligned"
-    depth = meta[kind]
-    metres = struct.unpack("<%df" % (depth["width"] * depth["height"]),
-                           open(os.path.join(a.dir, depth["file"]), "rb").read())
-    if a.depth_encoding == "16UC1":
-        depth_bytes = struct.pack("<%dH" % len(metres), *[int(round(m * 1000.0)) if m > 0 else 0 for m in metres])
-    else:
-        depth_bytes = struct.pack("<%df" % len(metres), *metres)
+    meta, rgb, depth, depth_bytes = load_scene(a.dir, a.unaligned, a.colour_encoding, a.depth_encoding)
 
     rospy.init_node("fake_realsense", anonymous=True, disable_signals=True)
     p = a.prefix

@@ -18,55 +18,24 @@ Run with /usr/bin/python3 and the generated classes on PYTHONPATH.
 """
 import argparse
 import json
-import os
-import struct
 import sys
 
 import rosbag
 import rospy
-from sensor_msgs.msg import CameraInfo, Image
+
+from pub_frames import image_msg, info_msg, load_scene
 
 BASE = 1700000000
 
 
-def info_msg(d, frame_id, stamp):
-    m = CameraInfo()
-    m.header.frame_id = frame_id
-    m.header.stamp = stamp
-    m.width, m.height = d["width"], d["height"]
-    m.distortion_model = "plumb_bob"
-    m.D = d.get("D", [0.0] * 5)
-    m.K = d["K"]
-    m.R = [1, 0, 0, 0, 1, 0, 0, 0, 1]
-    k = d["K"]
-    m.P = [k[0], 0, k[2], 0, 0, k[4], k[5], 0, 0, 0, 1, 0]
-    return m
-
-
-def image_msg(w, h, encoding, data, frame_id, stamp):
-    m = Image()
-    m.header.frame_id = frame_id
-    m.header.stamp = stamp
-    m.width, m.height, m.encoding = w, h, encoding
-    m.is_bigendian = 0
-    m.step = len(data) // h
-    m.data = data
-    return m
+def stamped(msg, stamp):
+    msg.header.stamp = stamp
+    return msg
 
 
 def write(a):
-    meta = json.load(open(os.path.join(a.dir, "meta.json")))
+    meta, rgb, depth, depth_bytes = load_scene(a.dir, a.unaligned, a.colour_encoding, a.depth_encoding)
     w, h = meta["width"], meta["height"]
-    rgb = open(os.path.join(a.dir, meta["colour_file"]), "rb").read()
-    if a.colour_encoding == "yuv422":
-        rgb = rgb[: w * h * 2]  # the size of a YUV 4:2:2 image; the contents do not matter
-    depth = meta["unaligned" if a.unaligned else "aligned"]
-    n = depth["width"] * depth["height"]
-    metres = struct.unpack("<%df" % n, open(os.path.join(a.dir, depth["file"]), "rb").read())
-    if a.depth_encoding == "16UC1":
-        depth_bytes = struct.pack("<%dH" % n, *[int(round(m * 1000.0)) if m > 0 else 0 for m in metres])
-    else:
-        depth_bytes = struct.pack("<%df" % n, *metres)
     p = "/camera"
     depth_topic = p + ("/depth/image_rect_raw" if a.unaligned else "/aligned_depth_to_color/image_raw")
     depth_frame = "camera_depth_optical_frame" if a.unaligned else "camera_color_optical_frame"
@@ -90,16 +59,14 @@ def write(a):
             put(bag, p + "/extrinsics/depth_to_color", e, t0, latched)
         for i in range(a.count):
             stamp = rospy.Time(BASE, 0) + rospy.Duration.from_sec((i + 1) / a.rate)
-            put(bag, p + "/color/camera_info", info_msg(meta["colour_info"], "camera_color_optical_frame", stamp),
-                stamp)
+            colour_frame = "camera_color_optical_frame"
+            put(bag, p + "/color/camera_info", stamped(info_msg(meta["colour_info"], colour_frame), stamp), stamp)
             if a.unaligned:
-                put(bag, p + "/depth/camera_info", info_msg(depth["info"], depth_frame, stamp), stamp)
-            put(bag, p + "/color/image_raw",
-                image_msg(w, h, a.colour_encoding, rgb, "camera_color_optical_frame", stamp), stamp)
+                put(bag, p + "/depth/camera_info", stamped(info_msg(depth["info"], depth_frame), stamp), stamp)
+            put(bag, p + "/color/image_raw", stamped(image_msg(w, h, a.colour_encoding, rgb, colour_frame), stamp), stamp)
             if not a.no_depth:
-                put(bag, depth_topic,
-                    image_msg(depth["width"], depth["height"], a.depth_encoding, depth_bytes, depth_frame, stamp),
-                    stamp + rospy.Duration(0, 1000000))
+                d = image_msg(depth["width"], depth["height"], a.depth_encoding, depth_bytes, depth_frame)
+                put(bag, depth_topic, stamped(d, stamp), stamp + rospy.Duration(0, 1000000))
     return {"topics": counts}
 
 
@@ -148,15 +115,18 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
     w = sub.add_parser("write")
-    w.add_argument("dir")
-    w.add_argument("out")
-    w.add_argument("--compression", default="none", choices=["none", "bz2", "lz4"])
-    w.add_argument("--count", type=int, default=12)
-    w.add_argument("--rate", type=float, default=10.0)
-    w.add_argument("--unaligned", action="store_true")
-    w.add_argument("--depth-encoding", default="16UC1")
-    w.add_argument("--colour-encoding", default="rgb8")
-    w.add_argument("--no-depth", action="store_true")
+    for flag, options in [
+        ("dir", {}),
+        ("out", {}),
+        ("--compression", {"default": "none", "choices": ["none", "bz2", "lz4"]}),
+        ("--count", {"type": int, "default": 12}),
+        ("--rate", {"type": float, "default": 10.0}),
+        ("--unaligned", {"action": "store_true"}),
+        ("--depth-encoding", {"default": "16UC1", "choices": ["16UC1", "32FC1"]}),
+        ("--colour-encoding", {"default": "rgb8", "choices": ["rgb8", "bgr8", "yuv422"]}),
+        ("--no-depth", {"action": "store_true"}),
+    ]:
+        w.add_argument(flag, **options)
     r = sub.add_parser("read")
     r.add_argument("bag")
     a = ap.parse_args()
