@@ -111,7 +111,8 @@ fn missing_topic(bag: &Bag, ros: &RosSettings, names: &RosNames, which: &str, to
         ));
     }
     hint.push_str(&format!(
-        "or set {} in the settings file ([ros] section) to the bag's topic (`pepper-kit bag info` lists them)",
+        "{}set {} in the settings file ([ros] section) to the bag's topic (`pepper-kit bag info` lists them)",
+        if hint.is_empty() { "" } else { "or " },
         settings_key(ros, which)
     ));
     Error::input(bag.path(), format!("the bag has no topic {topic} (its image topics: {listed})")).with_hint(hint)
@@ -335,4 +336,31 @@ pub fn replay(
         summary.out_bag = Some(o.writer.finish()?);
     }
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ros::msgs::hri_msgs;
+
+    #[test]
+    fn bag_bytes_have_no_length_prefix_and_round_trip() {
+        let msg = hri_msgs::IdsList { ids: vec!["b1".into(), "b22".into()], ..Default::default() };
+        let bytes = encode(&msg).unwrap();
+        // `to_vec` frames a message for TCPROS, with its length first; a bag record does not.
+        let framed = roslibrust_serde_rosmsg::to_vec(&msg).unwrap();
+        assert_eq!(&framed[4..], &bytes[..]);
+        assert_eq!(u32::from_le_bytes(framed[..4].try_into().unwrap()) as usize, bytes.len());
+        let back: hri_msgs::IdsList =
+            roslibrust_serde_rosmsg::from_slice_known_length(&bytes, bytes.len() as u32).unwrap();
+        assert_eq!(back, msg);
+        // One byte short does not decode.
+        assert!(
+            roslibrust_serde_rosmsg::from_slice_known_length::<hri_msgs::IdsList>(
+                &bytes[..bytes.len() - 1],
+                bytes.len() as u32 - 1
+            )
+            .is_err()
+        );
+    }
 }

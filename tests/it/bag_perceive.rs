@@ -201,6 +201,7 @@ fn expect_error(o: &Output, label: &str, wanted: &[&str]) -> String {
     for w in wanted {
         assert!(err.contains(w), "{label}: {w:?} not in:\n{err}");
     }
+    eprintln!("{label}:\n{err}");
     err
 }
 
