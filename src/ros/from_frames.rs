@@ -9,6 +9,7 @@ use roslibrust::RosMessageType;
 use roslibrust::codegen::integral_types::Time;
 
 use super::msgs::{sensor_msgs, std_msgs};
+use super::replay::encode;
 use crate::bag::{self, BagWriter};
 use crate::error::{Error, Result};
 use crate::perception::camera::{Distortion, Intrinsics};
@@ -27,11 +28,6 @@ pub struct FromFrames {
     pub start: f64,
     /// `32FC1` metres instead of `16UC1` millimetres.
     pub float_depth: bool,
-}
-
-/// The serialised body of a message (no length prefix), as a bag stores it.
-pub fn encode<T: RosMessageType>(msg: &T) -> Vec<u8> {
-    roslibrust_serde_rosmsg::to_vec_skip_length(msg).expect("generated messages serialise")
 }
 
 fn time(stamp: f64) -> Time {
@@ -130,10 +126,11 @@ pub fn write(folder: &FrameFolder, out: &Path, opts: &FromFrames, depth_scale: f
             step: rgb.width() * 3,
             data: rgb.into_raw(),
         };
-        bag.write(colour, t, &encode(&colour_msg))?;
-        bag.write(colour_info, t, &encode(&camera_info(&folder.intrinsics, &colour_header)))?;
-        bag.write(depth, t, &encode(&depth_message(&d, opts.float_depth, &colour_header)))?;
-        bag.write(depth_info, t, &encode(&camera_info(&folder.intrinsics, &colour_header)))?;
+        bag.write(colour, t, &encode(&colour_msg)?)?;
+        let info = encode(&camera_info(&folder.intrinsics, &colour_header))?;
+        bag.write(colour_info, t, &info)?;
+        bag.write(depth, t, &encode(&depth_message(&d, opts.float_depth, &colour_header))?)?;
+        bag.write(depth_info, t, &info)?;
         n += 1;
     }
     bag.finish()?;

@@ -141,7 +141,7 @@ fn decode<T: RosMessageType>(bag: &Bag, m: &RawMessage) -> Result<T> {
 }
 
 /// Serialises a message for a bag (without the 4-byte length `to_vec` puts first).
-fn encode<T: RosMessageType>(msg: &T) -> Result<Vec<u8>> {
+pub fn encode<T: RosMessageType>(msg: &T) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     roslibrust_serde_rosmsg::to_writer_skip_length(&mut out, msg)
         .map_err(|e| Error::runtime(format!("serialising a {}", T::DESCRIPTION.ros_type_name), e.to_string()))?;

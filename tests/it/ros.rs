@@ -408,7 +408,7 @@ fn the_sample_bag_played_by_rosbag_gives_people() {
     let out = super::common::run(&[
         "bag",
         "from-frames",
-        data("ros-sample").to_str().unwrap(),
+        super::common::data("ros-sample").to_str().unwrap(),
         bag.to_str().unwrap(),
         "--repeat",
         "10",
