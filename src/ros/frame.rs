@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use super::image::{stamp_secs, to_depth, to_intrinsics, to_isometry, to_rgb};
 use super::msgs::{realsense2_camera, sensor_msgs};
 use super::publish::{FrameMessages, MarkerStyle, frame_messages};
-use super::settings::DepthMode;
+use super::settings::{DepthMode, RosSettings};
 use crate::error::Result;
 use crate::perception::Person2D;
 use crate::perception::frames::OutputFrame;
@@ -90,16 +90,22 @@ fn check_size(
 }
 
 impl FrameProcessor {
-    #[allow(clippy::too_many_arguments)]
+    /// The pipeline of the `[ros]` settings `ros` (depth mode, marker style) with these
+    /// stages' parameters, output frame and depth scale, reading `topics`.
     pub fn new(
+        ros: &RosSettings,
         params: PerceiveParams,
         frame: OutputFrame,
-        depth_mode: DepthMode,
         depth_scale: f32,
         topics: InputTopics,
         detector: Box<dyn Detect>,
-        style: MarkerStyle,
     ) -> Self {
+        let style = MarkerStyle {
+            arrow_length_m: ros.marker_arrow_m,
+            fov_radius_m: ros.marker_fov_radius_m,
+            fov_deg: params.fov.fov_deg,
+        };
+        let depth_mode = ros.depth_mode;
         FrameProcessor { params, frame, depth_mode, depth_scale, topics, detector, perceiver: None, style }
     }
 

@@ -22,7 +22,7 @@ use super::frame::{Camera, Detect, FrameProcessor, InputTopics};
 use super::image::stamp_secs;
 use super::msgs::{geometry_msgs, hri_msgs, people_det_msgs, sensor_msgs, tf2_msgs, visualization_msgs};
 use super::names::RosNames;
-use super::publish::{FrameMessages, MarkerStyle};
+use super::publish::FrameMessages;
 use super::settings::{DepthMode, RosSettings};
 use super::sync::Pairer;
 use crate::error::{Error, Result};
@@ -518,19 +518,13 @@ async fn run_async(
     );
 
     let (tx, mut rx) = mpsc::unbounded_channel::<Published>();
-    let style = MarkerStyle {
-        arrow_length_m: opts.ros.marker_arrow_m,
-        fov_radius_m: opts.ros.marker_fov_radius_m,
-        fov_deg: opts.params.fov.fov_deg,
-    };
     let frames = FrameProcessor::new(
+        &opts.ros,
         opts.params.clone(),
         opts.frame.clone(),
-        opts.ros.depth_mode,
         opts.depth_scale,
         topics.input.clone(),
         detector,
-        style,
     );
     let worker =
         Worker { frames, topics: topics.clone(), camera_timeout_s: opts.ros.camera_timeout_s, once: Once::default() };

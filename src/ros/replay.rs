@@ -30,7 +30,7 @@ use super::image::stamp_secs;
 use super::msgs::{realsense2_camera, sensor_msgs};
 use super::names::RosNames;
 use super::node::Topics;
-use super::publish::{FrameMessages, MarkerStyle};
+use super::publish::FrameMessages;
 use super::settings::{DepthMode, RosSettings};
 use super::sync::Pairer;
 use crate::bag::{Bag, BagWriter, RawMessage, Time};
@@ -249,19 +249,13 @@ pub fn replay(
         }
     }
 
-    let style = MarkerStyle {
-        arrow_length_m: opts.ros.marker_arrow_m,
-        fov_radius_m: opts.ros.marker_fov_radius_m,
-        fov_deg: opts.params.fov.fov_deg,
-    };
     let mut frames = FrameProcessor::new(
+        &opts.ros,
         opts.params.clone(),
         opts.frame.clone(),
-        opts.ros.depth_mode,
         opts.depth_scale,
         input.clone(),
         detector,
-        style,
     );
     let mut out = match &opts.out_bag {
         Some(p) => Some(OutBag::create(p, &bag, &names.node)?),
