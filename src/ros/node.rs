@@ -7,7 +7,8 @@
 //! are counted. A publisher task sends each frame's messages. The node never exits on bad
 //! input: a malformed message, a missing camera_info or a camera that stops is said once and
 //! waited out. It exits on SIGTERM or SIGINT within a second, and when the master cannot be
-//! reached it retries, saying so once.
+//! reached it retries, saying so once. A master that restarts has forgotten the node (ROS 1
+//! masters keep no state): the node then exits with an error, for systemd to start it anew.
 
 use std::collections::{HashMap, HashSet};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -428,6 +429,28 @@ fn mean(v: &[f64]) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
+/// How often the node checks that the master still knows it.
+const MASTER_CHECK: Duration = Duration::from_secs(2);
+
+/// What the master says of this node.
+enum MasterState {
+    /// It lists the node's people topic.
+    Knows,
+    /// It does not answer.
+    Silent(String),
+    /// It answers without the node's topic: it restarted and forgot the node.
+    Forgot,
+}
+
+async fn check_master(nh: &NodeHandle, own_topic: &str) -> MasterState {
+    match tokio::time::timeout(Duration::from_secs(2), roslibrust::GraphProvider::list_topics(nh)).await {
+        Ok(Ok(topics)) if topics.iter().any(|t| t.name == own_topic) => MasterState::Knows,
+        Ok(Ok(_)) => MasterState::Forgot,
+        Ok(Err(e)) => MasterState::Silent(e.to_string()),
+        Err(_) => MasterState::Silent("no answer within 2 s".to_string()),
+    }
+}
+
 /// Runs the node until `stop` is set (by SIGTERM or SIGINT in the CLI). `on_status` is called
 /// every status period, and once more at the end with the totals.
 pub fn run(
@@ -588,7 +611,40 @@ async fn run_async(
         *window = Window { people, ..Window::default() };
         status
     };
+    let mut next_check = Instant::now() + MASTER_CHECK;
+    let mut master_lost = false;
+    let mut fatal: Option<Error> = None;
     while !stopping() {
+        if Instant::now() >= next_check {
+            next_check = Instant::now() + MASTER_CHECK;
+            match check_master(&nh, &topics.fov).await {
+                MasterState::Knows => {
+                    if master_lost {
+                        tracing::info!("the ROS master at {} answers again", opts.master_uri);
+                    }
+                    master_lost = false;
+                }
+                MasterState::Silent(e) => {
+                    if !master_lost {
+                        tracing::warn!(
+                            "the ROS master at {} does not answer ({e}); connected subscribers still get people",
+                            opts.master_uri
+                        );
+                    }
+                    master_lost = true;
+                }
+                MasterState::Forgot => {
+                    fatal = Some(
+                        Error::runtime(
+                            format!("the ROS master at {}", opts.master_uri),
+                            format!("it restarted and no longer knows {} (a ROS 1 master forgets its nodes)", opts.names.node),
+                        )
+                        .with_hint("pepper-kit stops so that systemd (Restart=on-failure) starts it again and it registers anew"),
+                    );
+                    break;
+                }
+            }
+        }
         match tokio::time::timeout(Duration::from_millis(50), rx.recv()).await {
             Ok(Some(p)) => {
                 outputs.publish(&p.messages).await;
@@ -629,7 +685,10 @@ async fn run_async(
     let last = status_of(&mut window, &mut totals, true);
     drop(outputs);
     drop(nh);
-    Ok(last)
+    match fatal {
+        Some(e) => Err(e),
+        None => Ok(last),
+    }
 }
 
 #[cfg(test)]

@@ -469,3 +469,30 @@ fn run_refuses_bad_ros_arguments() {
         assert!(err.contains(needle) && err.contains("hint:"), "{args:?}: {err}");
     }
 }
+
+/// A master that goes away is said once; one that comes back without knowing the node (a
+/// restarted roscore) makes the node exit with an error, for systemd to restart it.
+#[test]
+fn run_exits_for_a_restart_when_the_master_forgets_it() {
+    let _one = serial();
+    let mut master = Master::start();
+    let mut node = master.pepper_kit_run(&["-v"]);
+    let err = master.home.path().join("pepper-kit.0.err");
+    let wait_err = |text: &str, node: &mut super::rosenv::Proc| {
+        let until = Instant::now() + Duration::from_secs(30);
+        while !std::fs::read_to_string(&err).unwrap_or_default().contains(text) {
+            assert!(node.child.try_wait().unwrap().is_none(), "the node exited before saying {text:?}");
+            assert!(Instant::now() < until, "no {text:?}: {}", std::fs::read_to_string(&err).unwrap_or_default());
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    };
+    wait_err("listening on", &mut node);
+    master.stop();
+    wait_err("does not answer", &mut node);
+    master.launch();
+    let out = node.finish(Duration::from_secs(20));
+    assert!(out.exited, "the node did not notice the restarted master:\n{}", out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{}", out.stderr);
+    assert!(out.stderr.contains("no longer knows /pepper_kit") && out.stderr.contains("hint:"), "{}", out.stderr);
+    assert_eq!(out.stderr.matches("does not answer").count(), 1, "said once:\n{}", out.stderr);
+}
