@@ -372,11 +372,11 @@ fn rostopic_reads_the_runtime_topics() {
     };
     // Once people are tracked (three hits), the status says so.
     let until = Instant::now() + Duration::from_secs(60);
-    let tracking = || {
-        let err = std::fs::read_to_string(master.home.path().join("pepper-kit.0.err")).unwrap_or_default();
+    let tracking = |node: &super::rosenv::Proc| {
+        let err = node.stderr();
         err.lines().any(|l| l.split_whitespace().rev().nth(1).is_some_and(|n| n.parse::<u32>().is_ok_and(|n| n > 0)))
     };
-    while !tracking() {
+    while !tracking(&node) {
         assert!(Instant::now() < until && node.child.try_wait().unwrap().is_none(), "the node never tracked anyone");
         std::thread::sleep(Duration::from_millis(200));
     }
@@ -477,12 +477,11 @@ fn run_exits_for_a_restart_when_the_master_forgets_it() {
     let _one = serial();
     let mut master = Master::start();
     let mut node = master.pepper_kit_run(&["-v"]);
-    let err = master.home.path().join("pepper-kit.0.err");
     let wait_err = |text: &str, node: &mut super::rosenv::Proc| {
         let until = Instant::now() + Duration::from_secs(30);
-        while !std::fs::read_to_string(&err).unwrap_or_default().contains(text) {
+        while !node.stderr().contains(text) {
             assert!(node.child.try_wait().unwrap().is_none(), "the node exited before saying {text:?}");
-            assert!(Instant::now() < until, "no {text:?}: {}", std::fs::read_to_string(&err).unwrap_or_default());
+            assert!(Instant::now() < until, "no {text:?}: {}", node.stderr());
             std::thread::sleep(Duration::from_millis(100));
         }
     };

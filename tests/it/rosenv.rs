@@ -191,6 +191,11 @@ impl Proc {
         std::fs::read_to_string(&self.out).unwrap_or_default()
     }
 
+    /// What it printed on stderr so far.
+    pub fn stderr(&self) -> String {
+        std::fs::read_to_string(&self.err).unwrap_or_default()
+    }
+
     /// Waits until stdout contains `text`.
     pub fn wait_for(&mut self, text: &str, limit: Duration) {
         let until = Instant::now() + limit;
