@@ -36,6 +36,8 @@ fn message_md5_sums_are_what_ros_computes() {
         desc::<hri_msgs::Skeleton2D>(),
         desc::<people_det_msgs::HumanDetectionFovArray>(),
         desc::<people_det_msgs::HumanBodyJoints>(),
+        desc::<people_det_msgs::HumanDetectionFov>(),
+        desc::<people_det_msgs::Joint2D>(),
         desc::<realsense2_camera::Extrinsics>(),
     ];
     let script = "import importlib, sys\nfor t in sys.argv[1:]:\n    p, n = t.split('/')\n    print(t, getattr(importlib.import_module(p + '.msg'), n)._md5sum)\n";
@@ -58,6 +60,21 @@ fn message_md5_sums_are_what_ros_computes() {
         let out = Command::new("/usr/bin/rosmsg").env("PYTHONPATH", python_msgs()).args(["md5", t]).output().unwrap();
         let md5 = String::from_utf8_lossy(&out.stdout).trim().to_string();
         assert_eq!(Some(md5.as_str()), ours.iter().find(|(n, _)| *n == t).map(|(_, m)| *m), "rosmsg md5 {t}");
+    }
+    // The upstream packages' sums, computed by genpy from the original files (people_det_msgs
+    // at bb1cb7428946, hri_msgs 0.9.0 at dd03e79c0670): the vendored copies are the originals.
+    // HumanDetectionFovArray keeps the original's sum although `people` became an array: ROS's
+    // MD5 text names a message-typed field by its type's sum and drops the `[]`.
+    for (t, upstream) in [
+        ("people_det_msgs/Joint2D", "0fcbf032a2f7252ed630eefe27d29754"),
+        ("people_det_msgs/HumanBodyJoints", "ea9faf4008c3d1ea3b59158da247d2ba"),
+        ("people_det_msgs/HumanDetectionFov", "d888bc46a6271b7afac38dbf9e9f12d3"),
+        ("people_det_msgs/HumanDetectionFovArray", "7918f5a68505a72ab11b1241838dc293"),
+        ("hri_msgs/IdsList", "84a63f55b5676f78b625e8a8bb809fe5"),
+        ("hri_msgs/Skeleton2D", "efedc2dc59671380a1d9b497f0740be4"),
+    ] {
+        let ours = theirs.get(t).map(String::as_str);
+        assert_eq!(ours, Some(upstream), "{t}: the vendored definition is not the upstream one");
     }
     // realsense-ros's own generated code gives this sum for its Extrinsics (ros1-legacy).
     assert_eq!(realsense2_camera::Extrinsics::DESCRIPTION.md5sum, "3627b43073f4cd5dd6dc179a49eda2ad");
