@@ -416,13 +416,59 @@ impl Outputs {
     }
 }
 
-#[derive(Default)]
-struct Window {
+/// The figures of a span of time (a status period, or the whole run).
+struct Span {
+    start: Instant,
+    /// The input counters when the span began.
+    colour0: u64,
+    depth0: u64,
     processed: u64,
     latency_ms: Vec<f64>,
     processing_ms: Vec<f64>,
     network_ms: Vec<f64>,
-    people: usize,
+}
+
+impl Span {
+    fn new(counters: &Counters) -> Span {
+        Span {
+            start: Instant::now(),
+            colour0: counters.colour.load(Ordering::Relaxed),
+            depth0: counters.depth.load(Ordering::Relaxed),
+            processed: 0,
+            latency_ms: Vec::new(),
+            processing_ms: Vec::new(),
+            network_ms: Vec::new(),
+        }
+    }
+
+    /// A frame published now.
+    fn add(&mut self, p: &Published) {
+        self.processed += 1;
+        self.latency_ms.push(p.arrived.elapsed().as_secs_f64() * 1e3);
+        self.processing_ms.push(p.taken.elapsed().as_secs_f64() * 1e3);
+        self.network_ms.push(p.network.as_secs_f64() * 1e3);
+    }
+
+    /// The status over this span; `run` is the whole run's span (for the totals).
+    fn status(&self, run: &Span, shared: &Shared, people: usize, naoqi: &Option<String>) -> Status {
+        let dt = self.start.elapsed().as_secs_f64().max(1e-6);
+        let rate = |now: &AtomicU64, then: u64| (now.load(Ordering::Relaxed) - then) as f64 / dt;
+        Status {
+            uptime_s: run.start.elapsed().as_secs_f64(),
+            colour_hz: rate(&shared.counters.colour, self.colour0),
+            depth_hz: rate(&shared.counters.depth, self.depth0),
+            processed_hz: self.processed as f64 / dt,
+            frames_processed: run.processed,
+            frames_dropped: shared.inbox().0.dropped,
+            messages_refused: shared.counters.refused.load(Ordering::Relaxed),
+            latency_ms_mean: mean(&self.latency_ms),
+            latency_ms_max: self.latency_ms.iter().copied().reduce(f64::max),
+            processing_ms_mean: mean(&self.processing_ms),
+            network_ms_mean: mean(&self.network_ms),
+            people_tracked: people,
+            naoqi_prefix: naoqi.clone(),
+        }
+    }
 }
 
 fn mean(v: &[f64]) -> Option<f64> {
@@ -452,7 +498,7 @@ async fn check_master(nh: &NodeHandle, own_topic: &str) -> MasterState {
 }
 
 /// Runs the node until `stop` is set (by SIGTERM or SIGINT in the CLI). `on_status` is called
-/// every status period, and once more at the end with the totals.
+/// every status period; the whole run's figures are returned.
 pub fn run(
     opts: NodeOptions,
     detector: Box<dyn Detect>,
@@ -559,58 +605,9 @@ async fn run_async(
 
     let period = Duration::from_secs_f64(opts.ros.status_period_s);
     let mut next_status = Instant::now() + period;
-    let mut window = Window::default();
-    let mut totals = Status { naoqi_prefix: naoqi.clone(), ..Status::default() };
-    let (mut last_colour, mut last_depth, mut last_at) = (0u64, 0u64, Instant::now());
-    let mut all_latency: Vec<f64> = Vec::new();
-    let mut all_network: Vec<f64> = Vec::new();
-    let mut all_processing: Vec<f64> = Vec::new();
-    let mut status_of = |window: &mut Window, totals: &mut Status, final_line: bool| {
-        let c = shared.counters.colour.load(Ordering::Relaxed);
-        let d = shared.counters.depth.load(Ordering::Relaxed);
-        let dt = last_at.elapsed().as_secs_f64().max(1e-6);
-        let dropped = shared.inbox().0.dropped;
-        totals.frames_processed += window.processed;
-        all_latency.extend(&window.latency_ms);
-        all_network.extend(&window.network_ms);
-        all_processing.extend(&window.processing_ms);
-        let (lat, net, proc) = if final_line {
-            (&all_latency, &all_network, &all_processing)
-        } else {
-            (&window.latency_ms, &window.network_ms, &window.processing_ms)
-        };
-        let status = Status {
-            uptime_s: started.elapsed().as_secs_f64(),
-            colour_hz: if final_line {
-                c as f64 / started.elapsed().as_secs_f64()
-            } else {
-                (c - last_colour) as f64 / dt
-            },
-            depth_hz: if final_line {
-                d as f64 / started.elapsed().as_secs_f64()
-            } else {
-                (d - last_depth) as f64 / dt
-            },
-            processed_hz: if final_line {
-                totals.frames_processed as f64 / started.elapsed().as_secs_f64()
-            } else {
-                window.processed as f64 / dt
-            },
-            frames_processed: totals.frames_processed,
-            frames_dropped: dropped,
-            messages_refused: shared.counters.refused.load(Ordering::Relaxed),
-            latency_ms_mean: mean(lat),
-            latency_ms_max: lat.iter().copied().reduce(f64::max),
-            processing_ms_mean: mean(proc),
-            network_ms_mean: mean(net),
-            people_tracked: window.people,
-            naoqi_prefix: naoqi.clone(),
-        };
-        (last_colour, last_depth, last_at) = (c, d, Instant::now());
-        let people = window.people;
-        *window = Window { people, ..Window::default() };
-        status
-    };
+    let (mut window, mut whole) = (Span::new(&shared.counters), Span::new(&shared.counters));
+    whole.start = started;
+    let mut people = 0;
     let mut next_check = Instant::now() + MASTER_CHECK;
     let mut master_lost = false;
     let mut fatal: Option<Error> = None;
@@ -648,18 +645,17 @@ async fn run_async(
         match tokio::time::timeout(Duration::from_millis(50), rx.recv()).await {
             Ok(Some(p)) => {
                 outputs.publish(&p.messages).await;
-                window.processed += 1;
-                window.latency_ms.push(p.arrived.elapsed().as_secs_f64() * 1e3);
-                window.network_ms.push(p.network.as_secs_f64() * 1e3);
-                window.processing_ms.push(p.taken.elapsed().as_secs_f64() * 1e3);
-                window.people = p.people;
+                window.add(&p);
+                whole.add(&p);
+                people = p.people;
             }
             Ok(None) => break,
             Err(_) => {}
         }
         if Instant::now() >= next_status {
             next_status += period;
-            let s = status_of(&mut window, &mut totals, false);
+            let s = window.status(&whole, &shared, people, &naoqi);
+            window = Span::new(&shared.counters);
             tracing::info!(
                 "in {:.1}/{:.1} Hz (colour/depth), processed {:.1} Hz, {} dropped, {} refused, latency {} ms (network {} ms), {} tracked",
                 s.colour_hz,
@@ -682,7 +678,7 @@ async fn run_async(
         t.abort();
     }
     watcher.abort();
-    let last = status_of(&mut window, &mut totals, true);
+    let last = whole.status(&whole, &shared, people, &naoqi);
     drop(outputs);
     drop(nh);
     match fatal {
