@@ -32,37 +32,16 @@ pub fn require_ros() {
 }
 
 /// The Python classes of people_det_msgs, hri_msgs and realsense2_camera, generated once
-/// per test run from the repository's .msg files; Debian provides the standard ones.
+/// per test run by provisioning/ros/make-python-msgs.sh (genpy, as the README tells a user to)
+/// from the repository's .msg files; Debian provides the standard ones.
 pub fn python_msgs() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         require_ros();
         let dir = std::env::temp_dir().join(format!("pk-genpy-{}", std::process::id()));
-        let catkin = root().join("provisioning/ros/catkin");
-        let vendored = root().join("src/ros/msg");
-        let pkgs = [("people_det_msgs", catkin.clone()), ("hri_msgs", catkin.clone()), ("realsense2_camera", vendored)];
-        let mut includes: Vec<String> =
-            ["std_msgs", "geometry_msgs", "sensor_msgs"].iter().map(|p| format!("-I{p}:/usr/share/{p}/msg")).collect();
-        includes.extend(pkgs.iter().map(|(p, base)| format!("-I{p}:{}", base.join(p).join("msg").display())));
-        for (pkg, base) in &pkgs {
-            let out = dir.join(pkg).join("msg");
-            let msgs: Vec<PathBuf> = std::fs::read_dir(base.join(pkg).join("msg"))
-                .unwrap()
-                .map(|e| e.unwrap().path())
-                .filter(|p| p.extension().is_some_and(|e| e == "msg"))
-                .collect();
-            for args in [vec!["-p".to_string(), pkg.to_string()], vec!["--initpy".into(), "-p".into(), pkg.to_string()]]
-            {
-                let mut cmd = Command::new("/usr/bin/python3");
-                cmd.arg("/usr/lib/genpy/genmsg_py.py").args(&args).arg("-o").arg(&out);
-                if args[0] != "--initpy" {
-                    cmd.args(&includes).args(&msgs);
-                }
-                let o = cmd.output().unwrap();
-                assert!(o.status.success(), "genmsg_py for {pkg}: {}", String::from_utf8_lossy(&o.stderr));
-            }
-            std::fs::write(dir.join(pkg).join("__init__.py"), "").unwrap();
-        }
+        let o =
+            Command::new("bash").arg(root().join("provisioning/ros/make-python-msgs.sh")).arg(&dir).output().unwrap();
+        assert!(o.status.success(), "make-python-msgs.sh: {}", String::from_utf8_lossy(&o.stderr));
         dir
     })
 }
