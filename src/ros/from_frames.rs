@@ -102,6 +102,8 @@ pub fn write(folder: &FrameFolder, out: &Path, opts: &FromFrames, depth_scale: f
         let stamp = opts.start + i as f64 / opts.fps;
         let colour_header =
             std_msgs::Header { seq: i as u32, stamp: time(stamp), frame_id: "camera_color_optical_frame".into() };
+        // The bag time is the stamp.
+        let t = bag::Time::new(colour_header.stamp.secs as u32, colour_header.stamp.nsecs as u32);
         let rgb = crate::cli::images::read_rgb(entry.color.as_deref().expect("filtered above"))?;
         if (rgb.width(), rgb.height()) != (folder.intrinsics.width, folder.intrinsics.height) {
             return Err(Error::input(
@@ -116,7 +118,6 @@ pub fn write(folder: &FrameFolder, out: &Path, opts: &FromFrames, depth_scale: f
             ));
         }
         let d = DepthImage::load(&entry.depth, depth_scale)?;
-        let t = bag::Time::new(stamp.floor() as u32, time(stamp).nsecs as u32);
         let colour_msg = sensor_msgs::Image {
             header: colour_header.clone(),
             height: rgb.height(),
