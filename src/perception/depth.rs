@@ -1,7 +1,14 @@
 //! Aligned depth images: 16-bit integer depth with a scale (the RealSense default, 1 unit =
 //! 1 mm) or 32-bit float metres; loading them from 16-bit PNG or PFM files; and the depth of a
-//! keypoint, the minimum valid depth inside a small circle around it (as the paper does: the
-//! nearest surface near a joint is the person, not the wall behind).
+//! keypoint, the nearest surface inside a small circle around it: the nearest surface near a
+//! joint is the person, not the wall behind.
+//!
+//! The paper takes the minimum depth in the circle. With a stereo camera that minimum is the
+//! most negative noise sample: the D435's RMS error grows with the square of the distance
+//! (Intel's formula: z^2 x subpixel / (focal x baseline) = 0.0025 z^2 at 1280x720, 2.5 cm at
+//! 3 m, 12 cm at 7 m), and the minimum of some 80 samples lies 2.4 sigma in front of the
+//! surface: 30 cm at 7 m. [`DepthImage::near_surface_in_circle`] takes the median of the
+//! nearest cluster instead: the samples within 3 sigma of the 10th percentile.
 
 use std::io::Write;
 use std::path::Path;
@@ -37,18 +44,41 @@ impl DepthImage {
         (d > 0.0 && d.is_finite()).then_some(d)
     }
 
+    /// The depth of the nearest surface among the pixels whose centres lie within `radius`
+    /// pixels of `(u, v)`: the median of the samples in `[min, max]` metres that lie within
+    /// three times the camera's noise (`noise_per_m2` x z^2, plus 1 cm) of their 10th percentile.
+    pub fn near_surface_in_circle(
+        &self,
+        u: f32,
+        v: f32,
+        radius: f32,
+        min: f32,
+        max: f32,
+        noise_per_m2: f32,
+    ) -> Option<f32> {
+        let mut samples = Vec::with_capacity(96);
+        self.for_each_in_circle(u, v, radius, min, max, |d| samples.push(d));
+        nearest_cluster_median(&mut samples, noise_per_m2)
+    }
+
     /// The minimum depth in `[min, max]` metres among the pixels whose centres lie within
     /// `radius` pixels of `(u, v)` (pixel-centre coordinates: `(0, 0)` is the top-left centre).
     pub fn min_in_circle(&self, u: f32, v: f32, radius: f32, min: f32, max: f32) -> Option<f32> {
+        let mut best: Option<f32> = None;
+        self.for_each_in_circle(u, v, radius, min, max, |d| best = Some(best.map_or(d, |b: f32| b.min(d))));
+        best
+    }
+
+    /// Calls `f` with each valid depth in `[min, max]` whose pixel centre lies within `radius` of `(u, v)`.
+    fn for_each_in_circle(&self, u: f32, v: f32, radius: f32, min: f32, max: f32, mut f: impl FnMut(f32)) {
         if !(u.is_finite() && v.is_finite()) {
-            return None;
+            return;
         }
         let r2 = radius * radius;
         let x0 = (u - radius).ceil().max(0.0) as i64;
         let x1 = ((u + radius).floor() as i64).min(self.width as i64 - 1);
         let y0 = (v - radius).ceil().max(0.0) as i64;
         let y1 = ((v + radius).floor() as i64).min(self.height as i64 - 1);
-        let mut best: Option<f32> = None;
         for y in y0..=y1 {
             let dy = y as f32 - v;
             for x in x0..=x1 {
@@ -57,11 +87,10 @@ impl DepthImage {
                     continue;
                 }
                 if let Some(d) = self.metres(x as u32, y as u32).filter(|d| (min..=max).contains(d)) {
-                    best = Some(best.map_or(d, |b: f32| b.min(d)));
+                    f(d);
                 }
             }
         }
-        best
     }
 
     /// Loads a depth file: a 16-bit grayscale PNG (`scale` metres per unit) or a PFM of metres.
@@ -105,6 +134,18 @@ impl DepthImage {
 }
 
 /// Parses a grayscale PFM (`Pf`), rows stored bottom to top, endianness from the scale's sign.
+/// The median of the samples within three noise sigmas (plus 1 cm) of their 10th percentile.
+pub fn nearest_cluster_median(samples: &mut [f32], noise_per_m2: f32) -> Option<f32> {
+    if samples.is_empty() {
+        return None;
+    }
+    samples.sort_unstable_by(f32::total_cmp);
+    let low = samples[samples.len() / 10];
+    let limit = low + 3.0 * noise_per_m2 * low * low + 0.01;
+    let n = samples.partition_point(|&d| d <= limit);
+    Some(samples[(n - 1) / 2])
+}
+
 fn parse_pfm(bytes: &[u8]) -> std::result::Result<DepthImage, String> {
     let mut fields = Vec::new();
     let mut pos = 0;
@@ -147,7 +188,7 @@ fn parse_pfm(bytes: &[u8]) -> std::result::Result<DepthImage, String> {
 mod tests {
     use super::*;
 
-    fn image(w: u32, h: u32, f: impl Fn(u32, u32) -> u16) -> DepthImage {
+    fn image(w: u32, h: u32, mut f: impl FnMut(u32, u32) -> u16) -> DepthImage {
         let data = (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| f(x, y)).collect();
         DepthImage { width: w, height: h, data: DepthData::U16 { data, scale: 0.001 } }
     }
@@ -164,6 +205,31 @@ mod tests {
         let near = |got: Option<f32>, want: f32| got.is_some_and(|g| (g - want).abs() < 1e-6);
         assert!(near(img.min_in_circle(20.0, 20.0, 5.0, 0.1, 10.0), 1.0));
         assert!(near(img.min_in_circle(20.0, 20.0, 4.0, 0.1, 10.0), 3.0));
+    }
+
+    #[test]
+    fn the_nearest_surface_is_not_biased_by_noise_at_seven_metres() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // A person's surface at 7 m with the D435's noise (sigma 0.0025 z^2 = 12 cm) and the
+        // wall at 9 m behind the right third of the circle; the truth is 7 m by construction.
+        let noise = Normal::new(0.0f32, 0.0025 * 49.0).unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let (mut median_err, mut min_err) = (0.0, 0.0);
+        for _ in 0..100 {
+            let img = image(40, 40, |x, _| {
+                let z = if x > 23 { 9.0 } else { 7.0 + noise.sample(&mut rng) };
+                (z * 1000.0).round() as u16
+            });
+            median_err += img.near_surface_in_circle(21.0, 20.0, 5.0, 0.2, 10.0, 0.0025).unwrap() - 7.0;
+            min_err += img.min_in_circle(21.0, 20.0, 5.0, 0.2, 10.0).unwrap() - 7.0;
+        }
+        let (median_err, min_err) = (median_err / 100.0, min_err / 100.0);
+        assert!(median_err.abs() < 0.03, "nearest-cluster median off by {median_err} m");
+        assert!(min_err < -0.2, "the minimum is biased towards the camera: {min_err} m");
+        // Nothing valid: no depth.
+        let empty = image(10, 10, |_, _| 0);
+        assert_eq!(empty.near_surface_in_circle(5.0, 5.0, 3.0, 0.2, 10.0, 0.0025), None);
     }
 
     #[test]

@@ -4,7 +4,10 @@
 //! `robot_in_fov` is true when the horizontal angle between the person's gaze direction and
 //! the direction from their head to the camera is at most half the field of view (60 degrees).
 //! `turned_away` is true when the angle between the torso direction and the direction to the
-//! robot exceeds `turned_away_deg` (the robot is behind the person's shoulders).
+//! robot exceeds `turned_away_deg` (the robot is behind the person's shoulders). The engaged
+//! person is the closest with the robot in their field of view, and stays engaged while the
+//! robot stays in their view and no one else is `engaged_margin_m` closer: two people at
+//! similar distances do not take turns.
 
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
@@ -17,11 +20,13 @@ pub struct FovParams {
     pub fov_deg: f32,
     /// Torso-to-robot angle above which the person has turned away, degrees.
     pub turned_away_deg: f32,
+    /// Someone else must be this much closer to take over as the engaged person, metres.
+    pub engaged_margin_m: f32,
 }
 
 impl Default for FovParams {
     fn default() -> Self {
-        FovParams { fov_deg: 120.0, turned_away_deg: 110.0 }
+        FovParams { fov_deg: 120.0, turned_away_deg: 110.0, engaged_margin_m: 0.5 }
     }
 }
 
@@ -32,6 +37,9 @@ impl FovParams {
         }
         if !(0.0..=180.0).contains(&self.turned_away_deg) {
             return Err(format!("fov.turned_away_deg = {} must be in [0, 180]", self.turned_away_deg));
+        }
+        if !(self.engaged_margin_m >= 0.0 && self.engaged_margin_m.is_finite()) {
+            return Err(format!("fov.engaged_margin_m = {} must not be negative", self.engaged_margin_m));
         }
         Ok(())
     }
@@ -62,15 +70,20 @@ pub fn turned_away(
     angle_to(torso, position, robot).map(|a| a > params.turned_away_deg)
 }
 
-/// The index of the most engaged person: the closest (horizontally, to the robot) of those
-/// who have the robot in their field of view.
-pub fn most_engaged<'a>(people: impl Iterator<Item = (bool, &'a Vector3<f32>)>, robot: &Vector3<f32>) -> Option<usize> {
-    people
-        .enumerate()
-        .filter(|(_, (in_fov, _))| *in_fov)
-        .map(|(i, (_, p))| (i, (p.xy() - robot.xy()).norm()))
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(i, _)| i)
+/// The engaged person's ID from `(id, robot in their view, distance)` of each person: the
+/// current one while the robot stays in their view and no one else is `margin` closer,
+/// otherwise the closest with the robot in view.
+pub fn engaged_with_hysteresis(
+    people: impl Iterator<Item = (u32, bool, f32)>,
+    current: Option<u32>,
+    margin: f32,
+) -> Option<u32> {
+    let in_view: Vec<(u32, f32)> = people.filter(|p| p.1).map(|p| (p.0, p.2)).collect();
+    let closest = in_view.iter().min_by(|a, b| a.1.total_cmp(&b.1)).copied();
+    match (current.and_then(|id| in_view.iter().find(|p| p.0 == id)), closest) {
+        (Some(&(id, d)), Some((_, best))) if d <= best + margin => Some(id),
+        (_, closest) => closest.map(|p| p.0),
+    }
 }
 
 #[cfg(test)]
@@ -103,11 +116,18 @@ mod tests {
     }
 
     #[test]
-    fn the_closest_person_looking_at_the_robot_is_engaged() {
-        let robot = Vector3::zeros();
-        let (a, b, c) = (Vector3::new(1.0, 0.0, 0.0), Vector3::new(2.0, 0.5, 0.0), Vector3::new(3.0, 0.0, 0.0));
-        let people = [(false, &a), (true, &c), (true, &b)];
-        assert_eq!(most_engaged(people.into_iter(), &robot), Some(2));
-        assert_eq!(most_engaged([(false, &a)].into_iter(), &robot), None);
+    fn the_closest_person_looking_at_the_robot_is_engaged_and_stays_so() {
+        let people = [(1, false, 1.0), (2, true, 3.0), (3, true, 2.06)];
+        assert_eq!(engaged_with_hysteresis(people.into_iter(), None, 0.5), Some(3));
+        assert_eq!(engaged_with_hysteresis([(1, false, 1.0)].into_iter(), Some(1), 0.5), None);
+        // Two people at similar distances: the engaged one keeps it...
+        let similar = [(2, true, 2.3), (3, true, 2.0)];
+        assert_eq!(engaged_with_hysteresis(similar.into_iter(), Some(2), 0.5), Some(2));
+        // ...until someone is clearly closer, or the engaged one looks away or leaves.
+        let closer = [(2, true, 2.6), (3, true, 2.0)];
+        assert_eq!(engaged_with_hysteresis(closer.into_iter(), Some(2), 0.5), Some(3));
+        let away = [(2, false, 2.0), (3, true, 2.4)];
+        assert_eq!(engaged_with_hysteresis(away.into_iter(), Some(2), 0.5), Some(3));
+        assert_eq!(engaged_with_hysteresis([(3, true, 2.4)].into_iter(), Some(2), 0.5), Some(3));
     }
 }

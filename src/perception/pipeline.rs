@@ -2,17 +2,19 @@
 //! separate (it may run on the network or come from a recording); this part is pure and
 //! deterministic given its inputs.
 
+use std::collections::HashMap;
+
 use nalgebra::Vector3;
 use serde::Serialize;
 use serde::ser::SerializeMap;
 
 use super::camera::Intrinsics;
 use super::depth::DepthImage;
-use super::fov::{FovParams, most_engaged, robot_in_fov, turned_away};
+use super::fov::{FovParams, engaged_with_hysteresis, robot_in_fov, turned_away};
 use super::frames::OutputFrame;
 use super::keypoints::{KEYPOINT_NAMES, NUM_KEYPOINTS, Person2D};
-use super::lift::{LiftParams, Person3D, behind_surface, lift};
-use super::orient::{Heading, OrientParams, orient, yaw_quaternion};
+use super::lift::{LiftParams, Person3D, lift};
+use super::orient::{Heading, OrientParams, orient, pelvis, yaw_quaternion};
 use super::register::DepthLookup;
 use super::track::{Observation, Tracker, TrackerParams};
 use crate::error::{Error, Result};
@@ -35,6 +37,10 @@ impl Serialize for Keypoints3D {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PersonState {
     pub id: u32,
+    /// Detected this frame; false while the person is missing for a moment (a missed
+    /// detection, hidden behind someone), reported at the predicted position with the last
+    /// box and no keypoints.
+    pub seen: bool,
     pub bbox: [f32; 4],
     pub score: f32,
     /// Filtered position (pelvis), metres in the output frame.
@@ -46,6 +52,9 @@ pub struct PersonState {
     /// Filtered yaws in degrees, (-180, 180]; null when not measured recently.
     pub torso_yaw_deg: Option<f32>,
     pub gaze_yaw_deg: Option<f32>,
+    /// Their standard deviations, degrees.
+    pub torso_yaw_sigma_deg: Option<f32>,
+    pub gaze_yaw_sigma_deg: Option<f32>,
     /// Rotations about z from forward to the torso / gaze direction, `[w, x, y, z]`.
     pub torso_quat: Option<[f32; 4]>,
     pub gaze_quat: Option<[f32; 4]>,
@@ -55,8 +64,11 @@ pub struct PersonState {
     /// Whether the robot is in this person's 120 degree field of view (from the gaze, or from
     /// the torso when the gaze is missing); null when neither is known.
     pub robot_in_fov: Option<bool>,
+    /// What `robot_in_fov` was judged from: `"gaze"`, `"torso"`, or null.
+    pub fov_source: Option<&'static str>,
     pub turned_away: Option<bool>,
-    /// The closest person with the robot in their field of view.
+    /// The closest person with the robot in their field of view, kept while they stay in it
+    /// and no one else is `fov.engaged_margin_m` closer.
     pub engaged: bool,
 }
 
@@ -88,6 +100,9 @@ pub struct Perceiver {
     pub intrinsics: Intrinsics,
     pub frame: OutputFrame,
     tracker: Tracker,
+    /// The last detection of each reported person (for a frame where they are missed).
+    last_detection: HashMap<u32, Person2D>,
+    engaged: Option<u32>,
 }
 
 fn arr(v: &Vector3<f32>) -> [f32; 3] {
@@ -96,7 +111,14 @@ fn arr(v: &Vector3<f32>) -> [f32; 3] {
 
 impl Perceiver {
     pub fn new(params: PerceiveParams, intrinsics: Intrinsics, frame: OutputFrame) -> Self {
-        Perceiver { tracker: Tracker::new(params.track.clone()), params, intrinsics, frame }
+        Perceiver {
+            tracker: Tracker::new(params.track.clone()),
+            params,
+            intrinsics,
+            frame,
+            last_detection: HashMap::new(),
+            engaged: None,
+        }
     }
 
     /// Processes one frame's detections with its aligned depth image.
@@ -140,58 +162,82 @@ impl Perceiver {
             .iter()
             .enumerate()
             .filter_map(|(i, person)| {
-                let surface = person.position()?;
-                let position = behind_surface(surface, &camera, p.lift.surface_to_centre_m);
-                let (torso, gaze) = orient(person, &p.orient);
+                let o = orient(person, &p.orient, p.lift.depth_noise_per_m2);
+                let position = pelvis(person, &o, &p.orient)?;
+                let z = person.depth_m.unwrap_or(2.0);
+                let position_sigma_m = p.track.position_sigma_m.hypot(p.lift.depth_noise_per_m2 * z * z);
                 let quality = person.keypoints.iter().flatten().count() as f32;
-                Some((i, Observation { position, quality, torso, gaze }))
+                Some((i, Observation { position, position_sigma_m, quality, torso: o.torso, gaze: o.gaze }))
             })
             .unzip();
         let tracked = self.tracker.update(stamp, &observations, &camera);
 
         let mut people = Vec::with_capacity(tracked.len());
+        let mut drawn = Vec::with_capacity(tracked.len());
         for t in &tracked {
-            let person = &lifted[indices[t.observation]];
-            let (raw_torso, raw_gaze) = (observations[t.observation].torso, observations[t.observation].gaze);
-            let torso = t.torso_yaw_deg.map(Heading::from_yaw_deg);
-            let gaze = t.gaze_yaw_deg.map(Heading::from_yaw_deg);
-            let head = person.head().unwrap_or(t.position);
-            let look = gaze.or(torso);
+            let person = match t.observation {
+                Some(o) => {
+                    let person = lifted[indices[o]].clone();
+                    self.last_detection.insert(t.id, person.detection.clone());
+                    person
+                }
+                None => {
+                    let mut last = self.last_detection.get(&t.id).cloned().unwrap_or(Person2D {
+                        bbox: [0.0; 4],
+                        score: 0.0,
+                        keypoints: [[0.0; 3]; NUM_KEYPOINTS],
+                    });
+                    last.keypoints = [[0.0; 3]; NUM_KEYPOINTS];
+                    Person3D::unplaced(last)
+                }
+            };
+            let raw = t.observation.map(|o| &observations[o]);
+            let torso = t.torso.map(|e| Heading::from_yaw_deg(e.yaw_deg));
+            let gaze = t.gaze.map(|e| Heading::from_yaw_deg(e.yaw_deg));
+            let head = person.head().unwrap_or(t.position + Vector3::z() * 0.65);
+            let look = gaze.map(|g| (g, "gaze")).or(torso.map(|h| (h, "torso")));
+            let robot_in_fov = look.and_then(|(h, _)| robot_in_fov(&head, h.dir, &camera, &p.fov));
             let mut kp = [None; NUM_KEYPOINTS];
             for (o, k) in kp.iter_mut().zip(&person.keypoints) {
                 *o = k.as_ref().map(arr);
             }
             people.push(PersonState {
                 id: t.id,
+                seen: t.observation.is_some(),
                 bbox: person.detection.bbox,
                 score: person.detection.score,
                 position: arr(&t.position),
                 velocity: arr(&t.velocity),
                 distance_m: (t.position.xy() - camera.xy()).norm(),
                 keypoints_3d: Keypoints3D(kp),
-                torso_yaw_deg: t.torso_yaw_deg,
-                gaze_yaw_deg: t.gaze_yaw_deg,
-                torso_quat: t.torso_yaw_deg.map(yaw_quaternion),
-                gaze_quat: t.gaze_yaw_deg.map(yaw_quaternion),
-                torso_yaw_raw_deg: raw_torso.map(|h| h.yaw_deg),
-                gaze_yaw_raw_deg: raw_gaze.map(|h| h.yaw_deg),
-                robot_in_fov: look.and_then(|h| robot_in_fov(&head, h.dir, &camera, &p.fov)),
+                torso_yaw_deg: t.torso.map(|e| e.yaw_deg),
+                gaze_yaw_deg: t.gaze.map(|e| e.yaw_deg),
+                torso_yaw_sigma_deg: t.torso.map(|e| e.sigma_deg),
+                gaze_yaw_sigma_deg: t.gaze.map(|e| e.sigma_deg),
+                torso_quat: t.torso.map(|e| yaw_quaternion(e.yaw_deg)),
+                gaze_quat: t.gaze.map(|e| yaw_quaternion(e.yaw_deg)),
+                torso_yaw_raw_deg: raw.and_then(|o| o.torso).map(|e| e.yaw_deg),
+                gaze_yaw_raw_deg: raw.and_then(|o| o.gaze).map(|e| e.yaw_deg),
+                robot_in_fov,
+                fov_source: robot_in_fov.and(look.map(|(_, source)| source)),
                 turned_away: torso.and_then(|h| turned_away(&t.position, h.dir, &camera, &p.fov)),
                 engaged: false,
             });
+            drawn.push(person);
         }
-        let positions: Vec<Vector3<f32>> = tracked.iter().map(|t| t.position).collect();
-        let engaged =
-            most_engaged(people.iter().zip(&positions).map(|(s, p)| (s.robot_in_fov == Some(true), p)), &camera);
-        if let Some(i) = engaged {
-            people[i].engaged = true;
+        let tracker = &self.tracker;
+        self.last_detection.retain(|id, _| tracker.holds(*id));
+        let candidates = people.iter().map(|s| (s.id, s.robot_in_fov == Some(true), s.distance_m));
+        self.engaged = engaged_with_hysteresis(candidates, self.engaged, p.fov.engaged_margin_m);
+        if let Some(person) = people.iter_mut().find(|s| Some(s.id) == self.engaged) {
+            person.engaged = true;
         }
         FrameState {
             frame: frame.to_string(),
             stamp,
             frame_id: self.frame.name.clone(),
-            engaged_id: engaged.map(|i| people[i].id),
-            lifted: tracked.iter().map(|t| lifted[indices[t.observation]].clone()).collect(),
+            engaged_id: self.engaged,
+            lifted: drawn,
             people,
         }
     }

@@ -7,24 +7,44 @@
 //! depth, projected into the depth camera). Each depth pixel near that segment is
 //! deprojected with the depth intrinsics, moved into the colour optical frame with the
 //! driver's depth-to-colour extrinsics, and projected into the colour image; the nearest of
-//! those landing within the search radius of the keypoint is its depth (the colour optical
-//! frame's z), exactly what an aligned depth image would hold there.
+//! those landing within the search radius of the keypoint gives its depth (the colour optical
+//! frame's z), the nearest surface among them as for an aligned image
+//! ([`nearest_cluster_median`]).
 
 use nalgebra::{Isometry3, Point3};
 
 use super::camera::Intrinsics;
-use super::depth::DepthImage;
+use super::depth::{DepthImage, nearest_cluster_median};
 
-/// The depth of a colour pixel: the minimum valid depth within `radius` pixels of `(u, v)`
+/// Where to look for the depth of a keypoint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Window {
+    /// Radius of the circle around the pixel, colour pixels.
+    pub radius: f32,
+    /// Valid depths, metres.
+    pub min: f32,
+    pub max: f32,
+    /// The camera's depth noise: sigma = `noise_per_m2` x z^2.
+    pub noise_per_m2: f32,
+}
+
+impl Window {
+    /// A window with the D435's noise at 1280x720 (0.0025 z^2).
+    pub fn new(radius: f32, min: f32, max: f32) -> Self {
+        Window { radius, min, max, noise_per_m2: 0.0025 }
+    }
+}
+
+/// The depth of a colour pixel: the nearest surface within `radius` pixels of `(u, v)`
 /// (pixel-centre coordinates), in `[min, max]` metres, in the colour camera's optical frame.
 pub trait DepthLookup {
-    fn depth_near(&self, u: f32, v: f32, radius: f32, min: f32, max: f32) -> Option<f32>;
+    fn depth_near(&self, u: f32, v: f32, w: &Window) -> Option<f32>;
 }
 
 /// An aligned depth image: the colour pixel is the depth pixel.
 impl DepthLookup for DepthImage {
-    fn depth_near(&self, u: f32, v: f32, radius: f32, min: f32, max: f32) -> Option<f32> {
-        self.min_in_circle(u, v, radius, min, max)
+    fn depth_near(&self, u: f32, v: f32, w: &Window) -> Option<f32> {
+        self.near_surface_in_circle(u, v, w.radius, w.min, w.max, w.noise_per_m2)
     }
 }
 
@@ -43,7 +63,8 @@ const SEGMENT_SAMPLES: usize = 9;
 const MAX_WINDOW: f32 = 400.0;
 
 impl DepthLookup for Registered<'_> {
-    fn depth_near(&self, u: f32, v: f32, radius: f32, min: f32, max: f32) -> Option<f32> {
+    fn depth_near(&self, u: f32, v: f32, w: &Window) -> Option<f32> {
+        let Window { radius, min, max, noise_per_m2 } = *w;
         if !(u.is_finite() && v.is_finite()) || min <= 0.0 {
             return None;
         }
@@ -74,21 +95,21 @@ impl DepthLookup for Registered<'_> {
             return None;
         }
         let r2 = radius * radius;
-        let mut best: Option<f32> = None;
+        let mut samples = Vec::with_capacity(96);
         for y in y0 as u32..=y1 as u32 {
             for x in x0 as u32..=x1 as u32 {
                 let Some(d) = self.depth.metres(x, y) else { continue };
                 let q = self.depth_to_colour * Point3::from(di.deproject(x as f32, y as f32, d));
-                if !(min..=max).contains(&q.z) || best.is_some_and(|b| b <= q.z) {
+                if !(min..=max).contains(&q.z) {
                     continue;
                 }
                 let [qu, qv] = ci.project([q.x, q.y, q.z]);
                 if (qu - u).powi(2) + (qv - v).powi(2) <= r2 {
-                    best = Some(q.z);
+                    samples.push(q.z);
                 }
             }
         }
-        best
+        nearest_cluster_median(&mut samples, noise_per_m2)
     }
 }
 
@@ -130,8 +151,8 @@ mod tests {
         let iso = Isometry3::identity();
         let reg = Registered { depth: &depth, depth_intrinsics: &c, colour_intrinsics: &c, depth_to_colour: &iso };
         for (u, v) in [(10.0, 10.0), (41.0, 21.0), (37.5, 22.0), (2.0, 46.0)] {
-            let a = depth.depth_near(u, v, 3.0, 0.2, 6.0);
-            let r = reg.depth_near(u, v, 3.0, 0.2, 6.0);
+            let a = depth.depth_near(u, v, &Window::new(3.0, 0.2, 6.0));
+            let r = reg.depth_near(u, v, &Window::new(3.0, 0.2, 6.0));
             assert_eq!(a.map(|d| (d * 1000.0).round()), r.map(|d| (d * 1000.0).round()), "({u}, {v})");
         }
     }
@@ -156,14 +177,14 @@ mod tests {
         // depth pixel (430, 240) at 0.8 m -> depth-frame point, then into colour.
         let p = depth_to_colour * Point3::from(di.deproject(430.0, 240.0, 0.8));
         let [u, v] = ci.project([p.x, p.y, p.z]);
-        let d = reg.depth_near(u, v, 5.0, 0.2, 6.0).unwrap();
+        let d = reg.depth_near(u, v, &Window::new(5.0, 0.2, 6.0)).unwrap();
         assert!((d - p.z).abs() < 0.01, "patch depth {d} vs {}", p.z);
         // Far from the patch the plane is found, at its colour-frame depth.
         let q = depth_to_colour * Point3::from(di.deproject(100.0, 100.0, 3.0));
         let [u, v] = ci.project([q.x, q.y, q.z]);
-        let d = reg.depth_near(u, v, 5.0, 0.2, 6.0).unwrap();
+        let d = reg.depth_near(u, v, &Window::new(5.0, 0.2, 6.0)).unwrap();
         assert!((d - q.z).abs() < 0.02, "plane depth {d} vs {}", q.z);
         // A keypoint with no position has no depth.
-        assert_eq!(reg.depth_near(f32::NAN, 1.0, 5.0, 0.2, 6.0), None);
+        assert_eq!(reg.depth_near(f32::NAN, 1.0, &Window::new(5.0, 0.2, 6.0)), None);
     }
 }

@@ -316,7 +316,7 @@ mod tests {
             *kp = [10.0 * k as f32 + 5.0, 20.0 * k as f32 + 5.0, k as f32 / 20.0];
         }
         let detection = crate::perception::Person2D { bbox: [0.0, 0.0, 200.0, 400.0], score: 0.9, keypoints };
-        Person3D { detection, keypoints: [None; 17] }
+        Person3D::unplaced(detection)
     }
 
     #[test]
