@@ -2,6 +2,12 @@
 //! `camera_link` (REP-103: x forward along the optical axis, y left, z up); with an extrinsic
 //! calibration (the pose of `camera_link` in `base_link`), points go on to `base_link`.
 //! Orientation and field of view are computed in the output frame's horizontal XY plane.
+//!
+//! Without extrinsics, `camera_link` is only level when the camera is: a head tilted 15
+//! degrees skews every yaw. With the camera's accelerometer reading (the D435i's
+//! `/camera/accel/sample`, or `frame.accel_optical` in the settings) people are reported in a
+//! level frame instead ([`OutputFrame::levelled`]): at the camera, z up against gravity, x the
+//! camera's forward direction along the floor.
 
 use std::path::Path;
 
@@ -94,6 +100,29 @@ impl OutputFrame {
         Ok(OutputFrame { name: f.parent, camera_pose: Isometry3::from_parts(Translation3::new(x, y, z), rotation) })
     }
 
+    /// The camera's own frame turned level, named `name`: z along `accel_optical` (what an
+    /// accelerometer at rest reads, in the optical frame: the reaction to gravity, pointing
+    /// up), x the optical axis projected on the horizontal, origin at the camera.
+    pub fn levelled(accel_optical: [f32; 3], name: &str) -> std::result::Result<Self, String> {
+        let a = Vector3::from(accel_optical);
+        let g = a.norm();
+        if !(5.0..=15.0).contains(&g) {
+            return Err(format!(
+                "the accelerometer reads {g:.2} m/s^2, not about 9.81: the camera is moving or the reading is not in m/s^2"
+            ));
+        }
+        let up = optical_to_camera_link(accel_optical) / g;
+        let forward = Vector3::x() - up * up.x;
+        if forward.norm() < 0.2 {
+            return Err("the camera looks straight up or down: no forward direction along the floor".into());
+        }
+        let x = forward.normalize();
+        let y = up.cross(&x);
+        let m = nalgebra::Matrix3::from_rows(&[x.transpose(), y.transpose(), up.transpose()]);
+        let rotation = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m));
+        Ok(OutputFrame { name: name.to_string(), camera_pose: Isometry3::from_parts(Translation3::identity(), rotation) })
+    }
+
     /// An optical-frame point in the output frame.
     pub fn from_optical(&self, p: [f32; 3]) -> Vector3<f32> {
         (self.camera_pose * Point3::from(optical_to_camera_link(p))).coords
@@ -120,6 +149,25 @@ mod tests {
         let p = optical_to_camera_link([0.5, 0.3, 2.0]);
         assert_eq!(p, Vector3::new(2.0, -0.5, -0.3));
         assert_eq!(camera_link_to_optical(&p), [0.5, 0.3, 2.0]);
+    }
+
+    #[test]
+    fn a_tilted_camera_is_levelled_by_its_accelerometer() {
+        // Looking up 20 degrees: gravity's reaction (up) has a component towards the image
+        // top (-y optical) and backwards (-z optical).
+        let t = 20f32.to_radians();
+        let f = OutputFrame::levelled([0.0, -9.81 * t.cos(), -9.81 * t.sin()], "camera_level").unwrap();
+        // A point 2 m along the optical axis is 2 m away, up at 20 degrees.
+        let p = f.from_optical([0.0, 0.0, 2.0]);
+        assert!((p - Vector3::new(2.0 * t.cos(), 0.0, 2.0 * t.sin())).norm() < 1e-5, "{p}");
+        // The image's right stays the level frame's -y.
+        let r = f.from_optical([1.0, 0.0, 0.0]);
+        assert!((r - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-5, "{r}");
+        // Level camera: the identity.
+        let level = OutputFrame::levelled([0.0, -9.8, 0.0], "x").unwrap();
+        assert!((level.from_optical([0.3, 0.2, 1.0]) - optical_to_camera_link([0.3, 0.2, 1.0])).norm() < 1e-5);
+        assert!(OutputFrame::levelled([0.0, 0.0, 0.0], "x").unwrap_err().contains("0.00 m/s^2"));
+        assert!(OutputFrame::levelled([0.0, 0.0, 9.8], "x").unwrap_err().contains("straight up"));
     }
 
     #[test]

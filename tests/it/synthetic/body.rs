@@ -28,6 +28,27 @@ pub struct Pose {
     pub arms: Arms,
     /// Walking phase for the legs (radians); 0 standing.
     pub stride: f32,
+    /// The person's build: height as a fraction of 1.75 m, shoulder half-width (joint to
+    /// body centre), metres. People differ; the estimators assume an average adult.
+    pub build: Build,
+}
+
+/// A person's dimensions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Build {
+    pub height: f32,
+    pub shoulder: f32,
+}
+
+impl Build {
+    pub const AVERAGE: Build = Build { height: 1.0, shoulder: 0.19 };
+}
+
+impl Pose {
+    /// A person standing at `at` with torso and head yaws, arms down, average build.
+    pub fn standing(at: Vector2<f32>, torso_yaw: f32, head_yaw: f32) -> Pose {
+        Pose { at, torso_yaw, head_yaw, arms: Arms::Swing(0.0), stride: 0.0, build: Build::AVERAGE }
+    }
 }
 
 /// A capsule: a segment with a radius.
@@ -57,11 +78,14 @@ pub fn body(p: &Pose) -> Body {
     let base = Vector3::new(p.at.x, p.at.y, floor);
     let f = dir(p.torso_yaw);
     let l = Vector3::z().cross(&f);
-    let at = |side: f32, fwd: f32, up: f32| base + l * side + f * fwd + Vector3::z() * up;
+    let (h, w) = (p.build.height, p.build.shoulder / 0.19);
+    // Heights scale with the person, widths with their shoulders.
+    let at = |side: f32, fwd: f32, up: f32| base + l * (side * w) + f * fwd + Vector3::z() * (up * h);
     let hf = dir(p.head_yaw);
     let hl = Vector3::z().cross(&hf);
     let head_centre = at(0.0, 0.0, 1.62);
-    let head = |side: f32, fwd: f32, up: f32| head_centre + hl * side + hf * fwd + Vector3::z() * up;
+    let hs = 0.9 + 0.1 * h; // heads vary less than bodies
+    let head = |side: f32, fwd: f32, up: f32| head_centre + (hl * side + hf * fwd + Vector3::z() * up) * hs;
 
     let swing = |phase: f32| 0.22 * phase.sin();
     let (lk, rk, la, ra) = (swing(p.stride) * 0.5, -swing(p.stride) * 0.5, swing(p.stride), -swing(p.stride));

@@ -1,64 +1,131 @@
-//! Runs the perception stages on a simulated scene and scores them against the truth.
+//! Runs the perception stages on a simulated scene and scores them against the truth on every
+//! frame where a person is truly in view. The truth's field of view is computed here from its
+//! definition (the robot within 60 degrees of the true head yaw), not with the code under test.
 
-use std::collections::{BTreeSet, HashMap};
+use std::collections::HashMap;
 
 use nalgebra::Vector3;
-use pepper_kit::perception::fov::{FovParams, robot_in_fov};
 use pepper_kit::perception::frames::OutputFrame;
-use pepper_kit::perception::orient::{Heading, wrap_deg};
-use pepper_kit::perception::pipeline::{PerceiveParams, Perceiver};
-use pepper_kit::perception::track::view_angle_deg;
+use pepper_kit::perception::pipeline::{PerceiveParams, Perceiver, PersonState};
 
 use super::scenes::Scene;
-use super::{SensorNoise, Simulator, d435_intrinsics};
+use super::{SensorNoise, Simulator, Truth, angle_to, d435_intrinsics, wrap};
 
-/// Mean absolute error accumulator.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct Mae {
-    sum: f64,
-    pub n: usize,
-}
+/// Errors of one quantity, frame by frame.
+#[derive(Clone, Debug, Default)]
+pub struct Errors(pub Vec<f32>);
 
-impl Mae {
-    pub fn add(&mut self, err_deg: f32) {
-        self.sum += err_deg.abs() as f64;
-        self.n += 1;
+impl Errors {
+    pub fn add(&mut self, e: f32) {
+        self.0.push(e.abs());
     }
 
-    pub fn value(&self) -> f64 {
-        if self.n == 0 { f64::NAN } else { self.sum / self.n as f64 }
+    pub fn n(&self) -> usize {
+        self.0.len()
+    }
+
+    /// The `q` quantile (0..=1); NaN when empty.
+    pub fn quantile(&self, q: f64) -> f32 {
+        if self.0.is_empty() {
+            return f32::NAN;
+        }
+        let mut v = self.0.clone();
+        v.sort_by(f32::total_cmp);
+        v[((v.len() - 1) as f64 * q).round() as usize]
+    }
+
+    pub fn median(&self) -> f32 {
+        self.quantile(0.5)
+    }
+
+    pub fn p90(&self) -> f32 {
+        self.quantile(0.9)
+    }
+
+    pub fn extend(&mut self, other: &Errors) {
+        self.0.extend_from_slice(&other.0);
     }
 }
 
-/// Scores of one scene.
+/// Scores of one scene (or of several, merged).
 #[derive(Clone, Debug, Default)]
 pub struct Scores {
     pub frames: usize,
-    pub reported: usize,
-    pub torso_raw: Mae,
-    pub torso_filtered: Mae,
-    pub torso_raw_profile: Mae,
-    pub torso_filtered_profile: Mae,
-    pub gaze_raw: Mae,
-    pub gaze_filtered: Mae,
+    /// (frame, person) pairs where the person is truly in view, and those reported.
+    pub present: usize,
+    pub covered: usize,
+    /// Reported people matching no one in view.
+    pub ghosts: usize,
+    pub torso: Errors,
+    pub torso_profile: Errors,
+    pub gaze: Errors,
     pub fov_agree: usize,
     pub fov_total: usize,
-    pub position_error_m: Mae,
-    pub ids: BTreeSet<u32>,
+    pub position_m: Errors,
     pub id_switches: usize,
+    /// The most ID switches in any one scene merged in.
+    pub worst_scene_switches: usize,
 }
 
 impl Scores {
+    pub fn coverage(&self) -> f64 {
+        self.covered as f64 / self.present.max(1) as f64
+    }
+
     pub fn fov_accuracy(&self) -> f64 {
         self.fov_agree as f64 / self.fov_total.max(1) as f64
     }
+
+    pub fn merge(&mut self, o: &Scores) {
+        self.frames += o.frames;
+        self.present += o.present;
+        self.covered += o.covered;
+        self.ghosts += o.ghosts;
+        self.torso.extend(&o.torso);
+        self.torso_profile.extend(&o.torso_profile);
+        self.gaze.extend(&o.gaze);
+        self.fov_agree += o.fov_agree;
+        self.fov_total += o.fov_total;
+        self.position_m.extend(&o.position_m);
+        self.id_switches += o.id_switches;
+        self.worst_scene_switches = self.worst_scene_switches.max(o.id_switches).max(o.worst_scene_switches);
+    }
+}
+
+/// Matches reported people to the truths in view, nearest pelvis first, within 0.8 m.
+fn assign(people: &[PersonState], truth: &[Truth]) -> Vec<(usize, usize)> {
+    let mut pairs: Vec<(f32, usize, usize)> = Vec::new();
+    for (i, p) in people.iter().enumerate() {
+        for (k, t) in truth.iter().enumerate().filter(|(_, t)| t.in_view) {
+            let d = ((p.position[0] - t.pelvis.x).powi(2) + (p.position[1] - t.pelvis.y).powi(2)).sqrt();
+            if d < 0.8 {
+                pairs.push((d, i, k));
+            }
+        }
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut used_p, mut used_t, mut out) = (Vec::new(), Vec::new(), Vec::new());
+    for (_, i, k) in pairs {
+        if !used_p.contains(&i) && !used_t.contains(&k) {
+            used_p.push(i);
+            used_t.push(k);
+            out.push((i, k));
+        }
+    }
+    out
 }
 
 /// Runs a scene at 30 fps through lift, orient, track and field of view.
 pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &PerceiveParams) -> Scores {
     let intr = d435_intrinsics(1.0);
     let mut sim = Simulator::new(intr, noise, seed);
-    let mut perceiver = Perceiver::new(params.clone(), intr, OutputFrame::default());
+    sim.pitch_deg = scene.pitch_deg;
+    let frame = if scene.pitch_deg == 0.0 {
+        OutputFrame::default()
+    } else {
+        OutputFrame::levelled(sim.accel_optical(), "camera_level").expect("a valid accelerometer reading")
+    };
+    let mut perceiver = Perceiver::new(params.clone(), intr, frame);
     let camera = Vector3::zeros();
     let mut scores = Scores::default();
     let mut last_id: HashMap<usize, u32> = HashMap::new();
@@ -69,56 +136,33 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
         let f = sim.frame(&poses, false, params.lift.radius_px);
         let state = perceiver.process(&format!("{i:06}"), t, &f.detections, &f.depth).expect("frame processes");
         scores.frames += 1;
-        for p in &state.people {
-            // Which person is this? The nearest truth pelvis.
-            let pos = Vector3::from(p.position);
-            let Some((who, dist)) = f
-                .truth
-                .iter()
-                .enumerate()
-                .map(|(k, tr)| (k, (tr.pelvis.xy() - pos.xy()).norm()))
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-            else {
-                continue;
-            };
-            if dist > 0.6 {
-                continue;
-            }
-            let truth = &f.truth[who];
-            scores.reported += 1;
-            scores.position_error_m.add(dist);
-            scores.ids.insert(p.id);
+        scores.present += f.truth.iter().filter(|t| t.in_view).count();
+        let pairs = assign(&state.people, &f.truth);
+        scores.ghosts += state.people.len() - pairs.len();
+        for (pi, who) in pairs {
+            let (p, truth) = (&state.people[pi], &f.truth[who]);
+            scores.covered += 1;
+            scores.position_m.add((Vector3::from(p.position).xy() - truth.pelvis.xy()).norm());
             if last_id.insert(who, p.id).is_some_and(|prev| prev != p.id) {
                 scores.id_switches += 1;
             }
-            let profile = {
-                let v = view_angle_deg(truth.torso_yaw, &truth.pelvis, &camera).abs();
-                (70.0..=110.0).contains(&v)
-            };
-            if let (Some(raw), Some(filtered)) = (p.torso_yaw_raw_deg, p.torso_yaw_deg) {
-                let (e_raw, e_f) = (wrap_deg(raw - truth.torso_yaw), wrap_deg(filtered - truth.torso_yaw));
-                scores.torso_raw.add(e_raw);
-                scores.torso_filtered.add(e_f);
-                if profile {
-                    scores.torso_raw_profile.add(e_raw);
-                    scores.torso_filtered_profile.add(e_f);
+            let view = angle_to(truth.torso_yaw, &truth.pelvis, &camera);
+            if let Some(yaw) = p.torso_yaw_deg {
+                let e = wrap(yaw - truth.torso_yaw);
+                scores.torso.add(e);
+                if (70.0..=110.0).contains(&view) {
+                    scores.torso_profile.add(e);
                 }
             }
-            if let (Some(raw), Some(filtered)) = (p.gaze_yaw_raw_deg, p.gaze_yaw_deg) {
-                scores.gaze_raw.add(wrap_deg(raw - truth.head_yaw));
-                scores.gaze_filtered.add(wrap_deg(filtered - truth.head_yaw));
+            if let Some(yaw) = p.gaze_yaw_deg {
+                scores.gaze.add(wrap(yaw - truth.head_yaw));
             }
-            if let Some(in_fov) = p.robot_in_fov {
-                let truth_fov = robot_in_fov(
-                    &truth.head,
-                    Heading::from_yaw_deg(truth.head_yaw).dir,
-                    &camera,
-                    &FovParams::default(),
-                );
-                scores.fov_total += 1;
-                if truth_fov == Some(in_fov) {
-                    scores.fov_agree += 1;
-                }
+            // The truth: the robot (the camera) within half the 120 degree field of view of
+            // the head's direction; a face not seen says "not in view".
+            let truth_fov = angle_to(truth.head_yaw, &truth.head, &camera) <= 60.0;
+            scores.fov_total += 1;
+            if p.robot_in_fov.unwrap_or(false) == truth_fov {
+                scores.fov_agree += 1;
             }
         }
     }
@@ -128,21 +172,21 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
 /// A Markdown table row of a scene's scores.
 pub fn row(name: &str, s: &Scores) -> String {
     format!(
-        "| {name} | {} | {:.1} / {:.1} | {:.1} / {:.1} ({}) | {:.1} / {:.1} ({}) | {:.1} % | {:.3} | {} | {} |",
+        "| {name} | {} | {:.1} % | {:.1} / {:.1} | {:.1} ({}) | {:.1} / {:.1} ({}) | {:.1} % | {} | {:.3} | {} |",
         s.frames,
-        s.torso_raw.value(),
-        s.torso_filtered.value(),
-        s.torso_raw_profile.value(),
-        s.torso_filtered_profile.value(),
-        s.torso_raw_profile.n,
-        s.gaze_raw.value(),
-        s.gaze_filtered.value(),
-        s.gaze_raw.n,
+        100.0 * s.coverage(),
+        s.torso.median(),
+        s.torso.p90(),
+        s.torso_profile.median(),
+        s.torso_profile.n(),
+        s.gaze.median(),
+        s.gaze.p90(),
+        s.gaze.n(),
         100.0 * s.fov_accuracy(),
-        s.position_error_m.value(),
-        s.ids.len(),
-        s.id_switches
+        s.id_switches,
+        s.position_m.median(),
+        s.ghosts,
     )
 }
 
-pub const HEADER: &str = "| scene | frames | torso yaw MAE raw / filtered (deg) | in profile, raw / filtered (frames) | gaze yaw MAE raw / filtered (frames) | robot-in-FOV agreement | position error (m) | IDs | ID switches |\n|---|---|---|---|---|---|---|---|---|";
+pub const HEADER: &str = "| scene | frames | coverage | torso yaw error median / p90 (deg) | in profile, median (frames) | gaze error median / p90 (frames) | field-of-view accuracy | ID switches | position error median (m) | ghosts |\n|---|---|---|---|---|---|---|---|---|---|";
