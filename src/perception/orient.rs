@@ -184,7 +184,7 @@ const FACE: [(Kp, f32, f32); 5] = [
 /// Where each face keypoint's surface faces, (forward, left), and how far past side-on it
 /// stays visible (the cosine with the direction to the camera above which it is seen).
 const FACE_VISIBILITY: [(f32, f32, f32); 5] =
-    [(1.0, 0.0, -0.25), (0.77, 0.64, -0.05), (0.77, -0.64, -0.05), (-0.2, 0.98, -0.35), (-0.2, -0.98, -0.35)];
+    [(1.0, 0.0, -0.25), (0.87, 0.5, -0.2), (0.87, -0.5, -0.2), (-0.2, 0.98, -0.35), (-0.2, -0.98, -0.35)];
 
 /// Left/right pairs of body keypoints whose visibility tells the near side; the first two
 /// pairs also give widths.
@@ -248,15 +248,18 @@ fn sigmoid(x: f32) -> f32 {
 }
 
 /// Log-likelihood of a keypoint's score given how squarely its surface faces the camera:
-/// scores of visible keypoints follow a density rising as `exp(4 s)` on [0, 1], those of
-/// hidden ones its mirror image, so a hidden keypoint scored 0.55 (as networks give in
-/// profile) is only weak evidence that it is seen.
+/// scores of visible keypoints follow a density rising as `exp(4 s)` on [0, 1]; those of
+/// hidden ones its mirror image three times in four, and anything otherwise (networks score
+/// hidden face points 0.5-0.7 in profile), so a middling score is weak evidence either way.
 fn visibility_ll(score: f32, facing_cos: f32, visible_above: f32) -> f32 {
     const SHARPNESS: f32 = 4.0;
+    const CONFIDENT_HIDDEN: f32 = 0.25;
     let p = sigmoid((facing_cos - visible_above) / 0.12);
     let s = score.clamp(0.0, 1.0);
     let norm = SHARPNESS / (SHARPNESS.exp() - 1.0);
-    (norm * (p * (SHARPNESS * s).exp() + (1.0 - p) * (SHARPNESS * (1.0 - s)).exp())).ln()
+    let visible = norm * (SHARPNESS * s).exp();
+    let hidden = (1.0 - CONFIDENT_HIDDEN) * norm * (SHARPNESS * (1.0 - s)).exp() + CONFIDENT_HIDDEN;
+    (p * visible + (1.0 - p) * hidden).ln()
 }
 
 fn unit(deg: f32) -> Vector2<f32> {

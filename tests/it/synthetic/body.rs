@@ -123,6 +123,7 @@ pub fn body(p: &Pose) -> Body {
         cap(at(0.07, 0.0, 0.97), at(-0.07, 0.0, 0.97), 0.11),       // pelvis
         cap(at(0.0, 0.0, 1.42), head_centre, 0.05),                 // neck
         cap(head_centre, head_centre + Vector3::z() * 0.02, 0.095), // head
+        cap(head(0.0, 0.07, 0.02), head(0.0, 0.1, 0.0), 0.02),      // the nose, which hides the far eye
         cap(j(5), j(7), 0.045),
         cap(j(6), j(8), 0.045),
         cap(j(7), j(9), 0.04),

@@ -163,6 +163,19 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
             scores.fov_total += 1;
             if p.robot_in_fov.unwrap_or(false) == truth_fov {
                 scores.fov_agree += 1;
+            } else if std::env::var("PEPPER_FOV_DEBUG").is_ok() {
+                eprintln!(
+                    "FOV {} t={t:.2} id={} truth_angle={:.0} head={:.0} torso={:.0} src={:?} gaze={:?} torso_est={:?} seen={}",
+                    scene.name,
+                    p.id,
+                    angle_to(truth.head_yaw, &truth.head, &camera),
+                    truth.head_yaw,
+                    truth.torso_yaw,
+                    p.fov_source,
+                    p.gaze_yaw_deg.map(|v| v.round()),
+                    p.torso_yaw_deg.map(|v| v.round()),
+                    p.seen
+                );
             }
         }
     }

@@ -50,6 +50,22 @@ fn walker(x: f32, y: f32, torso_yaw: f32, head_yaw: f32, stride: f32, build: Bui
     Pose { at: at(x, y), torso_yaw: wrap(torso_yaw), head_yaw: wrap(head_yaw), arms: Arms::Swing(stride), stride, build }
 }
 
+/// A yaw that turns from each value of `schedule` to the next, each turn `(time, new yaw)`
+/// taking `turn_s` seconds centred on its time (people turn at 200-400 degrees a second, not
+/// at once); the turn goes the short way round unless the step is exactly 180 degrees, which
+/// turns through +90.
+fn turning(t: f32, start: f32, schedule: &[(f32, f32)], turn_s: f32) -> f32 {
+    let mut yaw = start;
+    let mut from = start;
+    for &(at, to) in schedule {
+        let step = wrap(to - from);
+        let step = if step == -180.0 { 180.0 } else { step };
+        yaw += step * ease(t, at - turn_s / 2.0, at + turn_s / 2.0);
+        from = to;
+    }
+    wrap(yaw)
+}
+
 /// A smooth step from 0 to 1 over `[a, b]`.
 fn ease(t: f32, a: f32, b: f32) -> f32 {
     let u = ((t - a) / (b - a)).clamp(0.0, 1.0);
@@ -188,8 +204,7 @@ pub fn side_steps(t: f32) -> Vec<Pose> {
 pub fn walking_past(t: f32) -> Vec<Pose> {
     let s = ease(t, 0.5, 5.0) - ease(t, 6.5, 11.0);
     let y = -1.6 + 3.2 * s;
-    let going = t < 6.0;
-    let torso = if going { 90.0 + 45.0 } else { -90.0 - 45.0 };
+    let torso = turning(t, 135.0, &[(5.75, -135.0)], 0.8);
     let bearing_to_robot = (-y).atan2(-3.0).to_degrees();
     vec![walker(3.0, y, torso, bearing_to_robot + 10.0 * (t * 1.1).sin(), 2.0 * PI * y / 1.3, TALL)]
 }
@@ -215,7 +230,7 @@ pub fn turning_round(t: f32) -> Vec<Pose> {
 /// robot and away.
 pub fn far_people(t: f32) -> Vec<Pose> {
     let y = -2.5 + 5.0 * ease(t, 0.5, 7.0) - 5.0 * ease(t, 7.5, 13.5);
-    let walking = if t < 7.25 { 90.0 } else { -90.0 };
+    let walking = turning(t, 90.0, &[(7.25, -90.0)], 0.8);
     let turn = 180.0 - 70.0 * (2.0 * PI * t / 7.0).sin();
     vec![
         walker(6.2, y, walking, walking - 30.0 * (t * 0.8).sin(), 2.0 * PI * y / 1.3, TALL),
@@ -228,8 +243,8 @@ pub fn far_people(t: f32) -> Vec<Pose> {
 pub fn close_crossing(t: f32) -> Vec<Pose> {
     let s = ease(t, 1.0, 8.0);
     let (ya, yb) = (-1.5 + 3.0 * s, 1.5 - 3.0 * s);
-    let moving = t > 1.2 && t < 7.8;
-    let (fa, fb) = if moving { (90.0, -90.0) } else { (180.0, 180.0) };
+    let fa = turning(t, 180.0, &[(1.2, 90.0), (7.8, 180.0)], 0.5);
+    let fb = turning(t, 180.0, &[(1.2, -90.0), (7.8, 180.0)], 0.5);
     vec![
         walker(3.0, ya, fa, fa + 10.0 * (t * 1.5).sin(), 2.0 * PI * ya / 1.3, Build::AVERAGE),
         walker(3.4, yb, fb, fb - 10.0 * (t * 1.2).sin(), 2.0 * PI * yb / 1.3, SHORT),
@@ -252,13 +267,7 @@ pub fn leave_and_return(t: f32) -> Vec<Pose> {
     let out_left = ease(t, 1.0, 3.5) - ease(t, 6.5, 9.0);
     let out_right = ease(t, 9.5, 11.0) - ease(t, 16.0, 17.5);
     let y = 0.2 + 2.4 * out_left - 2.6 * out_right;
-    let walking = |a: f32, b: f32| t > a && t < b;
-    let yaw = if walking(1.0, 3.5) || walking(16.0, 17.5) {
-        90.0
-    } else if walking(6.5, 9.0) || walking(9.5, 11.0) {
-        -90.0
-    } else {
-        180.0
-    };
+    let schedule = [(1.0, 90.0), (3.5, 180.0), (6.5, -90.0), (9.0, 180.0), (9.5, -90.0), (11.0, 180.0), (16.0, 90.0), (17.5, 180.0)];
+    let yaw = turning(t, 180.0, &schedule, 0.5);
     vec![walker(2.5, y, yaw, yaw, 2.0 * PI * y / 1.3, TALL)]
 }
