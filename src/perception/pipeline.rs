@@ -105,6 +105,26 @@ pub struct Perceiver {
     engaged: Option<u32>,
 }
 
+/// A person hidden behind someone nearer: their keypoints took the nearer person's depth, so
+/// their depth is much less than the size of their torso in the image says (an adult's
+/// `assumed_torso_length_m`, neck to pelvis, spans `focal x length / depth` pixels). The
+/// tracker carries them through the moment instead.
+pub fn hidden_behind_someone(person: &Person3D, params: &OrientParams) -> bool {
+    use super::keypoints::Kp;
+    let Some(depth) = person.depth_m else { return false };
+    let px = |a: Kp, b: Kp| {
+        let (pa, pb) = (person.detection.kp(a), person.detection.kp(b));
+        (pa[2] >= params.seen_score && pb[2] >= params.seen_score)
+            .then(|| [(pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0])
+    };
+    let (Some(neck), Some(hips)) = (px(Kp::LeftShoulder, Kp::RightShoulder), px(Kp::LeftHip, Kp::RightHip)) else {
+        return false;
+    };
+    let torso_px = (neck[0] - hips[0]).hypot(neck[1] - hips[1]);
+    let by_size = person.focal_px * params.assumed_torso_length_m / torso_px.max(1.0);
+    depth < 0.7 * by_size
+}
+
 fn arr(v: &Vector3<f32>) -> [f32; 3] {
     [v.x, v.y, v.z]
 }
@@ -161,6 +181,7 @@ impl Perceiver {
         let (indices, observations): (Vec<usize>, Vec<Observation>) = lifted
             .iter()
             .enumerate()
+            .filter(|(_, person)| !hidden_behind_someone(person, &p.orient))
             .filter_map(|(i, person)| {
                 let o = orient(person, &p.orient, p.lift.depth_noise_per_m2);
                 let position = pelvis(person, &o, &p.orient)?;

@@ -92,27 +92,36 @@ impl Scores {
     }
 }
 
-/// Matches reported people to the truths in view, nearest pelvis first, within 0.8 m.
+/// Matches reported people to the truths in view within 0.8 m, minimising the total
+/// distance (an optimal assignment: a greedy one would swap two people who pass close).
 fn assign(people: &[PersonState], truth: &[Truth]) -> Vec<(usize, usize)> {
-    let mut pairs: Vec<(f32, usize, usize)> = Vec::new();
-    for (i, p) in people.iter().enumerate() {
-        for (k, t) in truth.iter().enumerate().filter(|(_, t)| t.in_view) {
-            let d = ((p.position[0] - t.pelvis.x).powi(2) + (p.position[1] - t.pelvis.y).powi(2)).sqrt();
-            if d < 0.8 {
-                pairs.push((d, i, k));
-            }
+    use pathfinding::prelude::{Matrix, kuhn_munkres_min};
+    const FAR: i64 = 1_000_000;
+    let in_view: Vec<usize> = (0..truth.len()).filter(|&k| truth[k].in_view).collect();
+    if people.is_empty() || in_view.is_empty() {
+        return Vec::new();
+    }
+    let cost = |i: usize, k: usize| {
+        let (p, t) = (&people[i], &truth[k]);
+        let d = ((p.position[0] - t.pelvis.x).powi(2) + (p.position[1] - t.pelvis.y).powi(2)).sqrt();
+        if d < 0.8 { (d * 1000.0) as i64 } else { FAR }
+    };
+    // Rows must not outnumber columns.
+    let transpose = people.len() > in_view.len();
+    let (rows, cols) = if transpose { (in_view.len(), people.len()) } else { (people.len(), in_view.len()) };
+    let mut m = Matrix::new(rows, cols, FAR);
+    for r in 0..rows {
+        for c in 0..cols {
+            m[(r, c)] = if transpose { cost(c, in_view[r]) } else { cost(r, in_view[c]) };
         }
     }
-    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (mut used_p, mut used_t, mut out) = (Vec::new(), Vec::new(), Vec::new());
-    for (_, i, k) in pairs {
-        if !used_p.contains(&i) && !used_t.contains(&k) {
-            used_p.push(i);
-            used_t.push(k);
-            out.push((i, k));
-        }
-    }
-    out
+    let (_, assignment) = kuhn_munkres_min(&m);
+    assignment
+        .iter()
+        .enumerate()
+        .filter(|&(r, &c)| m[(r, c)] < FAR)
+        .map(|(r, &c)| if transpose { (c, in_view[r]) } else { (r, in_view[c]) })
+        .collect()
 }
 
 /// Runs a scene at 30 fps through lift, orient, track and field of view.
@@ -145,6 +154,17 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
             scores.position_m.add((Vector3::from(p.position).xy() - truth.pelvis.xy()).norm());
             if last_id.insert(who, p.id).is_some_and(|prev| prev != p.id) {
                 scores.id_switches += 1;
+                if std::env::var("PEPPER_FOV_DEBUG").is_ok() {
+                    eprintln!(
+                        "SWITCH {} t={t:.2} who={who} id={} seen={} pos={:?} truth={:?} all={:?}",
+                        scene.name,
+                        p.id,
+                        p.seen,
+                        p.position,
+                        truth.pelvis,
+                        state.people.iter().map(|q| (q.id, q.seen, q.position[0], q.position[1])).collect::<Vec<_>>()
+                    );
+                }
             }
             let view = angle_to(truth.torso_yaw, &truth.pelvis, &camera);
             if let Some(yaw) = p.torso_yaw_deg {
