@@ -120,7 +120,10 @@ impl OutputFrame {
         let y = up.cross(&x);
         let m = nalgebra::Matrix3::from_rows(&[x.transpose(), y.transpose(), up.transpose()]);
         let rotation = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m));
-        Ok(OutputFrame { name: name.to_string(), camera_pose: Isometry3::from_parts(Translation3::identity(), rotation) })
+        Ok(OutputFrame {
+            name: name.to_string(),
+            camera_pose: Isometry3::from_parts(Translation3::identity(), rotation),
+        })
     }
 
     /// An optical-frame point in the output frame.
@@ -153,10 +156,10 @@ mod tests {
 
     #[test]
     fn a_tilted_camera_is_levelled_by_its_accelerometer() {
-        // Looking up 20 degrees: gravity's reaction (up) has a component towards the image
-        // top (-y optical) and backwards (-z optical).
+        // Looking up 20 degrees: gravity's reaction (up) points to the image top (-y optical)
+        // and, as the optical axis now rises, along it (+z optical).
         let t = 20f32.to_radians();
-        let f = OutputFrame::levelled([0.0, -9.81 * t.cos(), -9.81 * t.sin()], "camera_level").unwrap();
+        let f = OutputFrame::levelled([0.0, -9.81 * t.cos(), 9.81 * t.sin()], "camera_level").unwrap();
         // A point 2 m along the optical axis is 2 m away, up at 20 degrees.
         let p = f.from_optical([0.0, 0.0, 2.0]);
         assert!((p - Vector3::new(2.0 * t.cos(), 0.0, 2.0 * t.sin())).norm() < 1e-5, "{p}");

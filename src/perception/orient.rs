@@ -473,11 +473,12 @@ pub fn pelvis(p: &Person3D, o: &Orientation, params: &OrientParams) -> Option<Ve
         };
         match (joint(a), joint(b), left) {
             (Some((ja, sa)), Some((jb, sb)), Some(l)) => {
-                // A hidden joint that kept a good score takes the depth in front of it: two
-                // joints whose spacing disagrees with the torso's yaw leave the better one.
+                // A hidden joint that kept a good score takes the depth of the body in front
+                // of it: two joints much closer along the line of sight than the torso's yaw
+                // puts them leave the better one.
                 let along = (ja - p.camera).xy().normalize();
                 let predicted = width * Vector2::new(l.x, l.y).dot(&along);
-                if ((ja - jb).xy().dot(&along) - predicted).abs() > 0.12 {
+                if (ja - jb).xy().dot(&along).abs() < predicted.abs() - 0.12 {
                     Some(if sa >= sb { ja - l * (width / 2.0) } else { jb + l * (width / 2.0) })
                 } else {
                     Some((ja + jb) / 2.0)

@@ -11,7 +11,9 @@ use roslibrust::RosMessageType;
 use serde_json::Value;
 
 use super::common::{code, json_lines, root, run, stderr};
-use super::ros_scene::{Plane, angle_diff_deg, detected, quaternion_yaw_deg, scene_dir, surface, xyz};
+use super::ros_scene::{
+    Plane, angle_diff_deg, detected, faces_like_the_photo, quaternion_yaw_deg, scene_dir, surface, xyz,
+};
 use super::rosenv::{python_msgs, serial};
 use pepper_kit::bag::{BagWriter, Time};
 use pepper_kit::ros::msgs::people_det_msgs;
@@ -62,7 +64,7 @@ fn check_people(frame: &Value, label: &str) -> (f64, f64) {
         assert!(d < 0.03, "{label}: position {pos:?} is {d:.3} m off the plane");
         let torso = p["torso_yaw_deg"].as_f64().unwrap_or_else(|| panic!("{label}: torso unknown: {p}"));
         let e = angle_diff_deg(torso, facing);
-        assert!(e < 5.0, "{label}: torso yaw {torso:.1}, the plane faces {facing:.1}");
+        assert!(faces_like_the_photo(torso, facing), "{label}: torso yaw {torso:.1} (the plane faces {facing:.1})");
         (pos_err, yaw_err) = (pos_err.max(d), yaw_err.max(e));
     }
     (pos_err, yaw_err)
@@ -97,7 +99,7 @@ fn perceive_bag_tracks_the_photo_people_for_every_depth_kind() {
         assert_eq!(last["people"].as_array().unwrap().len(), people.len(), "{label}: everyone detected is tracked");
         let (pos_err, yaw_err) = check_people(last, label);
         eprintln!(
-            "{label}: {} people, worst plane distance {pos_err:.4} m, worst torso yaw error {yaw_err:.2} deg",
+            "{label}: {} people, worst plane distance {pos_err:.4} m, torso yaw {yaw_err:.2} deg from the plane's (not the photo's) facing",
             people.len()
         );
         let mut got: Vec<[f64; 3]> = last["people"].as_array().unwrap().iter().map(|p| xyz(&p["position"])).collect();

@@ -11,7 +11,9 @@ use roslibrust::RosMessageType;
 use serde_json::Value;
 
 use super::common::root;
-use super::ros_scene::{Plane, angle_diff_deg, detected, quaternion_yaw_deg, scene_dir, surface, xyz};
+use super::ros_scene::{
+    Plane, detected, faces_like_the_photo, looks_towards_the_camera, quaternion_yaw_deg, scene_dir, surface, xyz,
+};
 use super::rosenv::{Master, lines, python_msgs, require_ros, serial};
 use pepper_kit::ros::msgs::{
     geometry_msgs, hri_msgs, people_det_msgs, realsense2_camera, sensor_msgs, std_msgs, tf2_msgs, visualization_msgs,
@@ -221,11 +223,11 @@ fn run_publishes_the_people_of_a_real_photo() {
         let pos = xyz(&p["position"]);
         assert!(plane.distance_from(surface(pos)).abs() < 0.03, "position {pos:?} is off the plane");
         let torso = quaternion_yaw_deg(&p["body_orientation"]).expect("torso known");
-        assert!(angle_diff_deg(torso, facing) < 5.0, "torso yaw {torso:.1}, the plane faces {facing:.1}");
-        // The gaze needs both eyes; where it is known, it faces the plane's way too.
+        assert!(faces_like_the_photo(torso, facing), "torso yaw {torso:.1} (the plane faces {facing:.1})");
+        // The gaze needs the face; where it is known, it faces the camera as in the photo.
         if let Some(gaze) = quaternion_yaw_deg(&p["head_orientation"]) {
             gazes += 1;
-            assert!(angle_diff_deg(gaze, facing) < 8.0, "gaze yaw {gaze:.1}, the plane faces {facing:.1}");
+            assert!(looks_towards_the_camera(gaze), "gaze yaw {gaze:.1}");
         }
         // The joints are the detected keypoints (COCO order mapped to the paper's names).
         let j = &p["body_joints"];
@@ -271,8 +273,11 @@ fn run_publishes_the_people_of_a_real_photo() {
     assert!(by_ns("torso").iter().all(|m| m["type"] == 0 && m["color"]["g"] == 1.0 && m["color"]["r"] == 0.0));
     assert!(by_ns("gaze").iter().all(|m| m["type"] == 0 && m["color"]["r"] == 1.0 && m["color"]["g"] == 0.0));
     assert_eq!(by_ns("fov").len(), people.len());
-    // Turned 30 degrees, everyone still sees the robot.
-    assert_eq!(run.msgs("/pepper_kit/turned_away").last().unwrap()["ids"], serde_json::json!([]));
+    // The man on the right (Zidane) faces the camera and sees the robot; the one on the left
+    // turns his head some 60 degrees towards him, at the edge of his field of view.
+    let zidane = last.iter().min_by(|a, b| xyz(&a["position"])[1].total_cmp(&xyz(&b["position"])[1])).unwrap();
+    let turned = run.msgs("/pepper_kit/turned_away").last().unwrap()["ids"].clone();
+    assert!(!turned.as_array().unwrap().contains(&format!("b{}", zidane["person_ID"]).into()), "{turned}");
     // A clean stop on SIGTERM, with a summary.
     assert_eq!(run.exit_code, Some(0), "{}", run.stderr);
     assert!(run.exited_in < Duration::from_secs(2), "took {:?} to stop", run.exited_in);
@@ -333,7 +338,7 @@ fn run_survives_a_late_master_bad_messages_and_a_camera_that_stops() {
         let pos = xyz(&p["position"]);
         assert!(plane.distance_from(surface(pos)).abs() < 0.03, "position {pos:?} is off the plane");
         let torso = quaternion_yaw_deg(&p["body_orientation"]).expect("torso known");
-        assert!(angle_diff_deg(torso, plane.facing_yaw_deg()) < 5.0, "torso {torso:.1}");
+        assert!(faces_like_the_photo(torso, plane.facing_yaw_deg()), "torso {torso:.1}");
     }
     assert!(!run.msgs("/robot/humans/bodies/tracked").is_empty());
     assert!(!run.msgs("/robot/perception/markers").is_empty(), "~markers is under the node's own name");
@@ -458,7 +463,7 @@ fn the_sample_bag_played_by_rosbag_gives_people() {
     };
     let yaw = 2.0 * value("z:").atan2(value("w:")).to_degrees();
     let facing = Plane { yaw_deg: 20.0, distance_m: 2.5 }.facing_yaw_deg();
-    assert!(angle_diff_deg(yaw, facing) < 5.0, "torso yaw {yaw:.1}, the sample faces {facing:.1}:\n{text}");
+    assert!(faces_like_the_photo(yaw, facing), "torso yaw {yaw:.1}:\n{text}");
     let _ = rosbag.finish(Duration::ZERO);
     node.sigterm();
     let node = node.finish(Duration::from_secs(10));

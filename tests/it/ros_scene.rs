@@ -135,6 +135,22 @@ pub fn surface(p: [f64; 3]) -> [f64; 3] {
     [p[0] - 0.1 * p[0] / n, p[1] - 0.1 * p[1] / n, p[2]]
 }
 
+/// Whether a torso yaw (degrees, camera_link) is what the sample photo shows. Its people face
+/// the camera (yaw 180); the depth plane turns them, but only
+/// in depth, not in the image (their shoulders keep their full width, their noses sit between
+/// their eyes), and the orientation stage weighs the image and the depth together, so the
+/// plane's turn alone is no truth for it. The synthetic scenes test the yaw where image and
+/// depth agree.
+pub fn faces_like_the_photo(yaw_deg: f64, plane_facing_deg: f64) -> bool {
+    angle_diff_deg(yaw_deg, 180.0) < 25.0 || angle_diff_deg(yaw_deg, plane_facing_deg) < 10.0
+}
+
+/// Whether a gaze yaw looks towards the camera's side (within 90 degrees of facing it): the
+/// sample photo's left man turns his head to the other, so only the side is known.
+pub fn looks_towards_the_camera(yaw_deg: f64) -> bool {
+    angle_diff_deg(yaw_deg, 180.0) < 90.0
+}
+
 /// The yaw (degrees) of a `geometry_msgs/Quaternion` JSON object about z.
 pub fn quaternion_yaw_deg(q: &serde_json::Value) -> Option<f64> {
     let (w, z) = (q["w"].as_f64()?, q["z"].as_f64()?);

@@ -46,6 +46,7 @@ impl Build {
 
 impl Pose {
     /// A person standing at `at` with torso and head yaws, arms down, average build.
+    #[allow(dead_code)] // for the benchmarks
     pub fn standing(at: Vector2<f32>, torso_yaw: f32, head_yaw: f32) -> Pose {
         Pose { at, torso_yaw, head_yaw, arms: Arms::Swing(0.0), stride: 0.0, build: Build::AVERAGE }
     }

@@ -47,7 +47,14 @@ const TALL: Build = Build { height: 1.07, shoulder: 0.205 };
 const SHORT: Build = Build { height: 0.92, shoulder: 0.172 };
 
 fn walker(x: f32, y: f32, torso_yaw: f32, head_yaw: f32, stride: f32, build: Build) -> Pose {
-    Pose { at: at(x, y), torso_yaw: wrap(torso_yaw), head_yaw: wrap(head_yaw), arms: Arms::Swing(stride), stride, build }
+    Pose {
+        at: at(x, y),
+        torso_yaw: wrap(torso_yaw),
+        head_yaw: wrap(head_yaw),
+        arms: Arms::Swing(stride),
+        stride,
+        build,
+    }
 }
 
 /// A yaw that turns from each value of `schedule` to the next, each turn `(time, new yaw)`
@@ -267,7 +274,16 @@ pub fn leave_and_return(t: f32) -> Vec<Pose> {
     let out_left = ease(t, 1.0, 3.5) - ease(t, 6.5, 9.0);
     let out_right = ease(t, 9.5, 11.0) - ease(t, 16.0, 17.5);
     let y = 0.2 + 2.4 * out_left - 2.6 * out_right;
-    let schedule = [(1.0, 90.0), (3.5, 180.0), (6.5, -90.0), (9.0, 180.0), (9.5, -90.0), (11.0, 180.0), (16.0, 90.0), (17.5, 180.0)];
+    let schedule = [
+        (1.0, 90.0),
+        (3.5, 180.0),
+        (6.5, -90.0),
+        (9.0, 180.0),
+        (9.5, -90.0),
+        (11.0, 180.0),
+        (16.0, 90.0),
+        (17.5, 180.0),
+    ];
     let yaw = turning(t, 180.0, &schedule, 0.5);
     vec![walker(2.5, y, yaw, yaw, 2.0 * PI * y / 1.3, TALL)]
 }
