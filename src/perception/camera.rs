@@ -13,6 +13,10 @@
 //! iterative undistortion); `equidistant` is Kannala-Brandt. The RealSense driver writes
 //! `plumb_bob` for its inverse Brown-Conrady streams, whose coefficients are zero on the D435
 //! colour stream in practice; name `inverse_brown_conrady` explicitly when they are not.
+//! Each model's `D` is checked: plumb_bob (and brown_conrady, inverse_brown_conrady) takes 5
+//! coefficients, rational_polynomial 8 (k4..k6 must be zero), equidistant (kannala_brandt4,
+//! fisheye) 4 and ftheta 1; too few, non-zero extras or a non-finite value is an error naming
+//! the file (or, on the live node, the topic), the model and both counts.
 //! One deliberate difference from librealsense: its F-theta deprojection divides by
 //! `atan(2 tan(w/2))` where the inverse of its own projection needs `2 tan(w/2)`; the exact
 //! inverse is used here (F-theta is a fisheye model, not used by the D435 streams).
@@ -81,6 +85,20 @@ struct CameraInfoMessage {
     distortion_model: String,
 }
 
+/// The coefficient names of each supported `distortion_model`, in ROS's `D` order.
+const MODELS: [(&str, &[&str]); 9] = [
+    ("plumb_bob", &["k1", "k2", "p1", "p2", "k3"]),
+    ("brown_conrady", &["k1", "k2", "p1", "p2", "k3"]),
+    ("rational_polynomial", &["k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"]),
+    ("inverse_brown_conrady", &["k1", "k2", "p1", "p2", "k3"]),
+    ("equidistant", &["k1", "k2", "k3", "k4"]),
+    ("kannala_brandt4", &["k1", "k2", "k3", "k4"]),
+    ("fisheye", &["k1", "k2", "k3", "k4"]),
+    ("ftheta", &["w"]),
+    ("none", &[]),
+];
+
+/// The first `N` coefficients as `f32`; the caller has checked there are at least `N`.
 fn coeffs<const N: usize>(d: &[f64]) -> [f32; N] {
     let mut out = [0.0; N];
     for (o, v) in out.iter_mut().zip(d) {
@@ -90,42 +108,63 @@ fn coeffs<const N: usize>(d: &[f64]) -> [f32; N] {
 }
 
 /// The distortion of a camera_info `distortion_model` name and `D` coefficients.
+///
+/// Each model takes its own number of coefficients (plumb_bob, brown_conrady and
+/// inverse_brown_conrady 5, rational_polynomial 8, equidistant 4, ftheta 1, none 0); fewer is
+/// an error naming the model and both counts, and so are extra ones unless they are zero. Every
+/// coefficient must be finite. The error text does not name the file or topic: the caller adds it.
 pub fn distortion_from_ros(model: &str, d: &[f64]) -> std::result::Result<Distortion, String> {
-    if d.iter().all(|v| *v == 0.0) {
-        return Ok(Distortion::None);
+    if let Some((i, v)) = d.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(format!("distortion coefficient D[{i}] is {v}, not a finite number (distortion model '{model}')"));
     }
-    let need = |n: usize| {
-        if d.len() < n {
-            Err(format!("distortion model '{model}' needs {n} coefficients, the file has {}", d.len()))
-        } else {
-            Ok(())
-        }
+    let all_zero = d.iter().all(|v| *v == 0.0);
+    let key = if model.is_empty() { "none" } else { model };
+    let Some((_, names)) = MODELS.iter().find(|(m, _)| *m == key) else {
+        let supported: Vec<&str> = MODELS.iter().map(|(m, _)| *m).collect();
+        return Err(format!("unsupported distortion model '{model}' (supported: {})", supported.join(", ")));
     };
-    match model {
-        "" | "none" => Err("non-zero distortion coefficients without a distortion_model".to_string()),
-        "plumb_bob" | "brown_conrady" => {
-            need(5)?;
-            Ok(Distortion::BrownConrady(coeffs(d)))
-        }
+    let n = names.len();
+    if key == "none" {
+        return if all_zero {
+            Ok(Distortion::None)
+        } else {
+            Err(format!(
+                "{} non-zero distortion coefficients but no distortion_model: name the model (plumb_bob, equidistant, ...)",
+                d.len()
+            ))
+        };
+    }
+    if d.len() < n {
+        return Err(format!(
+            "distortion model '{model}' needs {n} coefficients ({}), D has {}",
+            names.join(", "),
+            d.len()
+        ));
+    }
+    if d[n..].iter().any(|v| *v != 0.0) {
+        return Err(format!(
+            "distortion model '{model}' takes {n} coefficients ({}), D has {} and the extra ones are not zero: is the model right?",
+            names.join(", "),
+            d.len()
+        ));
+    }
+    match key {
+        "plumb_bob" | "brown_conrady" | "rational_polynomial" if all_zero => Ok(Distortion::None),
+        "plumb_bob" | "brown_conrady" => Ok(Distortion::BrownConrady(coeffs(d))),
         "rational_polynomial" => {
-            if d[5..].iter().any(|v| *v != 0.0) {
+            if d[5..8].iter().any(|v| *v != 0.0) {
                 return Err("rational_polynomial with non-zero k4..k6 is not supported by librealsense's deprojection"
                     .to_string());
             }
             Ok(Distortion::BrownConrady(coeffs(d)))
         }
-        "inverse_brown_conrady" => {
-            need(5)?;
-            Ok(Distortion::InverseBrownConrady(coeffs(d)))
-        }
-        "equidistant" | "kannala_brandt4" | "fisheye" => {
-            need(4)?;
-            Ok(Distortion::KannalaBrandt4(coeffs(d)))
-        }
+        "inverse_brown_conrady" if all_zero => Ok(Distortion::None),
+        "inverse_brown_conrady" => Ok(Distortion::InverseBrownConrady(coeffs(d))),
+        "equidistant" | "kannala_brandt4" | "fisheye" if all_zero => Ok(Distortion::None),
+        "equidistant" | "kannala_brandt4" | "fisheye" => Ok(Distortion::KannalaBrandt4(coeffs(d))),
+        "ftheta" if all_zero => Ok(Distortion::None),
         "ftheta" => Ok(Distortion::FTheta(d[0] as f32)),
-        other => Err(format!(
-            "unsupported distortion model '{other}' (supported: plumb_bob, rational_polynomial, inverse_brown_conrady, equidistant, ftheta)"
-        )),
+        other => Err(format!("unsupported distortion model '{other}'")),
     }
 }
 
@@ -159,7 +198,11 @@ impl Intrinsics {
         } else {
             return Err(bad("no camera_matrix (calibration file) or K (camera_info message) found".to_string()));
         };
-        let distortion = distortion_from_ros(&model, &d).map_err(bad)?;
+        let distortion = distortion_from_ros(&model, &d).map_err(|reason| {
+            Error::input(path, reason).with_hint(
+                "use the camera_info the camera driver published (`rostopic echo -n 1 .../camera_info`), or correct distortion_model and its coefficients",
+            )
+        })?;
         let intr = Intrinsics {
             width: w,
             height: h,
@@ -324,6 +367,63 @@ mod tests {
             let e = Intrinsics::from_camera_info(text, p).unwrap_err().to_string();
             assert!(e.contains("camera_info.yaml") && e.contains(needle), "{e}");
         }
+    }
+
+    /// A `rostopic echo` camera_info with this distortion model and `D` (YAML flow list).
+    fn echo_with(model: &str, d: &str) -> String {
+        format!(
+            "width: 1280\nheight: 720\ndistortion_model: \"{model}\"\nD: [{d}]\nK: [910.0, 0.0, 640.5, 0.0, 908.0, 360.25, 0.0, 0.0, 1.0]\n"
+        )
+    }
+
+    #[test]
+    fn every_model_checks_its_coefficient_count() {
+        let p = Path::new("/rec/camera_info.yaml");
+        for (model, need, d) in [
+            // Four coefficients: rational_polynomial used to index D[5..] and panic.
+            ("rational_polynomial", 8, "0.1, 0.01, 0.001, 0.002"),
+            ("rational_polynomial", 8, "0.1, 0.01, 0.001, 0.002, 0.003, 0, 0"),
+            ("plumb_bob", 5, "0.1, 0.01, 0.001, 0.002"),
+            ("inverse_brown_conrady", 5, "0.1"),
+            ("equidistant", 4, "0.1, 0.01, 0.001"),
+            ("fisheye", 4, "0.1"),
+            ("ftheta", 1, ""),
+        ] {
+            let given = d.split(',').filter(|v| !v.trim().is_empty()).count();
+            let e = Intrinsics::from_camera_info(&echo_with(model, d), p).unwrap_err();
+            let text = e.to_string();
+            assert!(text.contains("/rec/camera_info.yaml"), "{text}");
+            assert!(text.contains(&format!("'{model}' needs {need} coefficients")), "{text}");
+            assert!(text.contains(&format!("D has {given}")), "{text}");
+            assert_eq!(e.exit_code(), 2);
+            assert!(e.hint().is_some_and(|h| h.contains("camera_info")));
+        }
+        // The right count (and zero extras) is accepted; non-zero extras are refused.
+        let ok = Intrinsics::from_camera_info(&echo_with("rational_polynomial", "0.1, 0.01, 0, 0, 0.001, 0, 0, 0"), p);
+        assert_eq!(ok.unwrap().distortion, Distortion::BrownConrady([0.1, 0.01, 0.0, 0.0, 0.001]));
+        let ok = Intrinsics::from_camera_info(&echo_with("plumb_bob", "0.1, 0.01, 0, 0, 0.001, 0, 0, 0"), p);
+        assert_eq!(ok.unwrap().distortion, Distortion::BrownConrady([0.1, 0.01, 0.0, 0.0, 0.001]));
+        let e = Intrinsics::from_camera_info(&echo_with("plumb_bob", "0.1, 0.01, 0, 0, 0.001, 0.2"), p).unwrap_err();
+        assert!(e.to_string().contains("takes 5 coefficients") && e.to_string().contains("D has 6"), "{e}");
+        let e = Intrinsics::from_camera_info(&echo_with("", "0.1"), p).unwrap_err();
+        assert!(e.to_string().contains("no distortion_model"), "{e}");
+    }
+
+    #[test]
+    fn non_finite_coefficients_are_refused() {
+        let p = Path::new("camera_info.yaml");
+        for (model, d, bad) in [
+            ("plumb_bob", "0.1, .nan, 0, 0, 0", "D[1] is NaN"),
+            ("equidistant", ".inf, 0, 0, 0", "D[0] is inf"),
+            ("ftheta", "-.inf", "D[0] is -inf"),
+            ("rational_polynomial", "0, 0, 0, 0, 0, 0, 0, .nan", "D[7] is NaN"),
+        ] {
+            let e = Intrinsics::from_camera_info(&echo_with(model, d), p).unwrap_err().to_string();
+            assert!(e.contains("camera_info.yaml") && e.contains(bad) && e.contains("finite"), "{e}");
+        }
+        // The same check on the ROS path (the live node names the topic around it).
+        let e = distortion_from_ros("plumb_bob", &[f64::NAN, 0.0, 0.0, 0.0, 0.0]).unwrap_err();
+        assert!(e.contains("D[0]") && e.contains("plumb_bob"), "{e}");
     }
 
     #[test]
