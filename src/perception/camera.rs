@@ -17,6 +17,16 @@
 //! coefficients, rational_polynomial 8 (k4..k6 must be zero), equidistant (kannala_brandt4,
 //! fisheye) 4 and ftheta 1; too few, non-zero extras or a non-finite value is an error naming
 //! the file (or, on the live node, the topic), the model and both counts.
+//!
+//! Zero coefficients keep their model. Brown-Conrady (either way) with all-zero coefficients is
+//! the pinhole and becomes [`Distortion::None`]. Kannala-Brandt with all-zero coefficients is
+//! still the equidistant fisheye projection, `r = f * theta` (librealsense applies it whatever
+//! the coefficients), not the pinhole's `r = f * tan(theta)`. F-theta (the field-of-view model,
+//! `r_d = atan(2 r tan(w/2)) / w`) with `w = 0` divides zero by zero in librealsense's
+//! projection (NaN) and collapses every pixel onto the optical axis in its deprojection; the
+//! limit `w -> 0` of both is the pinhole (`r_d = r`), which is used here. `w` must be in
+//! `[0, pi)`.
+//!
 //! One deliberate difference from librealsense: its F-theta deprojection divides by
 //! `atan(2 tan(w/2))` where the inverse of its own projection needs `2 tan(w/2)`; the exact
 //! inverse is used here (F-theta is a fisheye model, not used by the D435 streams).
@@ -149,6 +159,7 @@ pub fn distortion_from_ros(model: &str, d: &[f64]) -> std::result::Result<Distor
         ));
     }
     match key {
+        // Zero Brown-Conrady coefficients are the pinhole; zero fisheye ones are not (see the module docs).
         "plumb_bob" | "brown_conrady" | "rational_polynomial" if all_zero => Ok(Distortion::None),
         "plumb_bob" | "brown_conrady" => Ok(Distortion::BrownConrady(coeffs(d))),
         "rational_polynomial" => {
@@ -160,9 +171,10 @@ pub fn distortion_from_ros(model: &str, d: &[f64]) -> std::result::Result<Distor
         }
         "inverse_brown_conrady" if all_zero => Ok(Distortion::None),
         "inverse_brown_conrady" => Ok(Distortion::InverseBrownConrady(coeffs(d))),
-        "equidistant" | "kannala_brandt4" | "fisheye" if all_zero => Ok(Distortion::None),
         "equidistant" | "kannala_brandt4" | "fisheye" => Ok(Distortion::KannalaBrandt4(coeffs(d))),
-        "ftheta" if all_zero => Ok(Distortion::None),
+        "ftheta" if !(0.0..std::f64::consts::PI).contains(&d[0]) => {
+            Err(format!("ftheta's field of view w = {} must be in [0, pi) radians (0 means no distortion)", d[0]))
+        }
         "ftheta" => Ok(Distortion::FTheta(d[0] as f32)),
         other => Err(format!("unsupported distortion model '{other}'")),
     }
@@ -277,7 +289,9 @@ impl Intrinsics {
                 let rd = (x * x + y * y).sqrt().max(f32::EPSILON);
                 // The exact inverse of the projection. (librealsense divides by
                 // atan(2 tan(w/2)) here, which does not invert its own projection.)
-                let r = ((w as f64 * rd as f64).tan() / (2.0 * (w as f64 / 2.0).tan())) as f32;
+                // w = 0: the limit of both formulas is the pinhole (r = rd), not 0 / 0.
+                let r =
+                    if w == 0.0 { rd } else { ((w as f64 * rd as f64).tan() / (2.0 * (w as f64 / 2.0).tan())) as f32 };
                 x *= r / rd;
                 y *= r / rd;
             }
@@ -319,7 +333,11 @@ impl Intrinsics {
             }
             Distortion::FTheta(w) => {
                 let r = (x * x + y * y).sqrt().max(f32::EPSILON);
-                let rd = (1.0 / w as f64 * (2.0 * r as f64 * (w as f64 / 2.0).tan()).atan()) as f32;
+                let rd = if w == 0.0 {
+                    r
+                } else {
+                    (1.0 / w as f64 * (2.0 * r as f64 * (w as f64 / 2.0).tan()).atan()) as f32
+                };
                 x *= rd / r;
                 y *= rd / r;
             }
@@ -427,6 +445,53 @@ mod tests {
     }
 
     #[test]
+    fn all_zero_equidistant_is_still_the_equidistant_fisheye() {
+        let p = Path::new("camera_info.yaml");
+        let i = Intrinsics::from_camera_info(&echo_with("equidistant", "0, 0, 0, 0"), p).unwrap();
+        assert_eq!(i.distortion, Distortion::KannalaBrandt4([0.0; 4]));
+        // Equidistant: a ray at angle theta from the axis lands f * theta from the principal
+        // point (the pinhole would put it at f * tan(theta)).
+        let (fx, fy, ppx, ppy) = (910.0f64, 908.0f64, 640.5f64, 360.25f64);
+        for [x, y] in [[1.0f64, 0.0], [0.3, -0.4], [-0.05, 0.02]] {
+            let r = (x * x + y * y).sqrt();
+            let theta = r.atan();
+            let (u, v) = (ppx + fx * theta * x / r, ppy + fy * theta * y / r);
+            let px = i.project([x as f32, y as f32, 1.0]);
+            assert!((px[0] as f64 - u).abs() < 1e-3 && (px[1] as f64 - v).abs() < 1e-3, "{px:?} vs {u} {v}");
+        }
+        // 45 degrees: 910 * pi / 4 = 714.7 px right of centre, not 910.
+        assert!((i.project([1.0, 0.0, 1.0])[0] - (640.5 + 714.712)).abs() < 0.01);
+        // Back: 0.6 (normalised) from the centre is theta = 0.6 rad, x = tan(0.6) at depth 1.
+        let q = i.deproject((ppx + fx * 0.6) as f32, ppy as f32, 2.0);
+        assert!((q[0] as f64 - 2.0 * 0.6f64.tan()).abs() < 1e-4 && q[1].abs() < 1e-6, "{q:?}");
+    }
+
+    #[test]
+    fn ftheta_with_zero_fov_is_the_pinhole_limit_not_nan() {
+        let p = Path::new("camera_info.yaml");
+        let i = Intrinsics::from_camera_info(&echo_with("ftheta", "0"), p).unwrap();
+        assert_eq!(i.distortion, Distortion::FTheta(0.0));
+        // The model's own formula at a tiny w, from the definition: r_d = atan(2 r tan(w/2)) / w.
+        let w = 1e-4f64;
+        for [x, y] in [[0.3f64, -0.4], [1.2, 0.5]] {
+            let r = (x * x + y * y).sqrt();
+            let rd = (2.0 * r * (w / 2.0).tan()).atan() / w;
+            let (u, v) = (640.5 + 910.0 * x * rd / r, 360.25 + 908.0 * y * rd / r);
+            let px = i.project([x as f32, y as f32, 1.0]);
+            assert!(px.iter().all(|c| c.is_finite()), "{px:?}");
+            assert!((px[0] as f64 - u).abs() < 1e-3 && (px[1] as f64 - v).abs() < 1e-3, "{px:?} vs {u} {v}");
+            // And it is the pinhole: u = ppx + fx x.
+            assert!((px[0] as f64 - (640.5 + 910.0 * x)).abs() < 1e-3);
+            let q = i.deproject(px[0], px[1], 2.0);
+            assert!((q[0] as f64 - 2.0 * x).abs() < 1e-4 && (q[1] as f64 - 2.0 * y).abs() < 1e-4, "{q:?}");
+        }
+        for bad in ["-0.1", "3.2"] {
+            let e = Intrinsics::from_camera_info(&echo_with("ftheta", bad), p).unwrap_err().to_string();
+            assert!(e.contains("camera_info.yaml") && e.contains("[0, pi)"), "{e}");
+        }
+    }
+
+    #[test]
     fn pinhole_deprojection_by_hand() {
         let i = pinhole(Distortion::None);
         // 91 px right of the principal point at 2 m: x = 91 / 910 * 2 = 0.2 m.
@@ -442,6 +507,8 @@ mod tests {
             Distortion::InverseBrownConrady([0.05, -0.02, 0.0005, 0.0005, 0.0]),
             Distortion::KannalaBrandt4([0.02, -0.01, 0.003, -0.001]),
             Distortion::FTheta(0.9),
+            Distortion::KannalaBrandt4([0.0; 4]),
+            Distortion::FTheta(0.0),
         ] {
             let i = pinhole(d);
             for p in [[0.3f32, -0.2, 2.0], [-0.5, 0.35, 1.5], [0.01, 0.02, 3.0]] {
