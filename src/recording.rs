@@ -168,6 +168,17 @@ mod tests {
             "people": [{"bbox": [0, 0, 5, 5], "score": 0.9, "keypoints": vec![[1.0, 2.0, 0.9]; 16]}]});
         std::fs::write(&path, format!("{short}\n")).unwrap();
         assert!(read_detections(&path).unwrap_err().to_string().contains("17"));
+        // A keypoint outside the image is null, and reads back as missing (score 0).
+        let mut kp = vec![serde_json::json!([1.0, 2.0, 0.9]); 17];
+        kp[4] = serde_json::Value::Null;
+        let nulls = serde_json::json!({"frame": "1", "width": 10, "height": 10,
+            "people": [{"bbox": [0, 0, 5, 5], "score": 0.9, "keypoints": kp}]});
+        std::fs::write(&path, format!("{nulls}\n")).unwrap();
+        let r = read_detections(&path).unwrap();
+        assert_eq!(r[0].people[0].keypoints[4], crate::perception::keypoints::MISSING);
+        assert_eq!(r[0].people[0].keypoints[5], [1.0, 2.0, 0.9]);
+        let line = serde_json::to_value(&r[0]).unwrap();
+        assert!(line["people"][0]["keypoints"][4].is_null(), "{line}");
     }
 
     #[test]

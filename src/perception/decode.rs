@@ -1,12 +1,13 @@
 //! Decoding of the YOLO pose output `1 x 56 x N` into people, as Ultralytics does it:
 //! keep candidates whose person score is above the threshold (strictly), greedy NMS
 //! (a box is dropped when its IoU with a kept box exceeds the threshold), at most
-//! `max_det` people, then undo the letterbox and clip to the image.
+//! `max_det` people, then undo the letterbox and clip boxes to the image. A keypoint whose
+//! centre falls outside the image is missing (score 0, `null` in JSON), never clamped.
 //!
 //! The output is channel-major: channel `c` of candidate `i` is at `c * N + i`. Channels 0-3
 //! are the box centre and size, 4 the person score, 5.. the keypoints as `x, y, score`.
 
-use super::keypoints::{NUM_KEYPOINTS, Person2D};
+use super::keypoints::{NUM_KEYPOINTS, Person2D, in_image};
 use super::letterbox::Letterbox;
 
 /// Channels of a pose output: box (4), person score (1), keypoints (17 x 3).
@@ -84,8 +85,8 @@ pub fn decode(output: &[f32], anchors: usize, letterbox: &Letterbox, params: &De
             let (x2, y2) = to_image(c.bbox[2], c.bbox[3]);
             let mut keypoints = [[0.0; 3]; NUM_KEYPOINTS];
             for (k, kp) in keypoints.iter_mut().enumerate() {
-                let (x, y) = to_image(at(5 + 3 * k, c.index), at(6 + 3 * k, c.index));
-                *kp = [x, y, at(7 + 3 * k, c.index)];
+                let (x, y) = letterbox.to_source(at(5 + 3 * k, c.index), at(6 + 3 * k, c.index));
+                *kp = in_image([x, y, at(7 + 3 * k, c.index)], letterbox.src_w, letterbox.src_h);
             }
             Person2D { bbox: [x1, y1, x2, y2], score: c.score, keypoints }
         })
@@ -153,6 +154,29 @@ mod tests {
         let p = &decode(&out, 1, &lb, &DecodeParams::default())[0];
         // y1 = (20 - 140) / 0.5 < 0 -> 0; y2 = (620 - 140) / 0.5 = 960 -> 720.
         assert_eq!(p.bbox, [540.0, 0.0, 740.0, 720.0]);
+        assert_eq!(p.keypoints[0], [640.0, 360.0, 0.9]);
+    }
+
+    #[test]
+    fn keypoints_outside_the_image_are_missing_not_clamped() {
+        // 1280 x 720 source, gain 0.5, 140 px top padding: model y = 140 + 0.5 * source y.
+        let lb = Letterbox::new(1280, 720, 640, 640);
+        let mut out = output(&[[320.0, 320.0, 100.0, 600.0, 0.9]]);
+        let mut put = |k: usize, x: f32, y: f32| {
+            out[5 + 3 * k] = x;
+            out[6 + 3 * k] = y;
+        };
+        put(1, 320.0, 100.0); // source y = -80: above the image
+        put(2, 320.0, 500.0); // source y = 720: just below the last row
+        put(3, 640.0, 320.0); // source x = 1280: just right of the last column
+        put(4, 320.0, 499.75); // source y = 719.5: the last row's centre, inside
+        put(5, 0.0, 140.0); // source (0, 0): the first pixel's corner, inside
+        let p = &decode(&out, 1, &lb, &DecodeParams::default())[0];
+        for k in [1, 2, 3] {
+            assert_eq!(p.keypoints[k], crate::perception::keypoints::MISSING, "keypoint {k}");
+        }
+        assert_eq!(p.keypoints[4], [640.0, 719.5, 0.9]);
+        assert_eq!(p.keypoints[5], [0.0, 0.0, 0.9]);
         assert_eq!(p.keypoints[0], [640.0, 360.0, 0.9]);
     }
 

@@ -25,8 +25,20 @@ fn compare(ours: &Value, theirs: &Value) -> (f64, f64, f64) {
             dbox = dbox.max((f(&p["bbox"][i]) - f(&q["bbox"][i])).abs());
         }
         dscore = dscore.max((f(&p["score"]) - f(&q["score"])).abs());
+        let (w, h) = (f(&theirs["width"]), f(&theirs["height"]));
         for k in 0..17 {
             let (pk, qk) = (&p["keypoints"][k], &q["keypoints"][k]);
+            if pk.is_null() || qk.is_null() {
+                // Outside the image: missing for us, clamped to the border by Ultralytics; the
+                // other side of the comparison has it at (or within 2 px of) the border.
+                let seen = if pk.is_null() { qk } else { pk };
+                if !seen.is_null() {
+                    let (x, y) = (f(&seen[0]), f(&seen[1]));
+                    let on_border = x <= 2.0 || y <= 2.0 || x >= w - 2.0 || y >= h - 2.0;
+                    assert!(on_border, "keypoint {k} is null on one side, inside at ({x}, {y}) on the other");
+                }
+                continue;
+            }
             dscore = dscore.max((f(&pk[2]) - f(&qk[2])).abs());
             // Where the model is unsure the point wanders; hold the confident ones to the pixel.
             if f(&qk[2]) >= 0.5 {
@@ -71,11 +83,19 @@ fn agrees_with_the_ultralytics_reference_on_both_photos() {
     assert_eq!(bus.len(), 4);
     assert!(bus.windows(2).all(|w| f(&w[0]["score"]) >= f(&w[1]["score"])));
     assert!(f(&bus[3]["bbox"][0]) < 5.0 && f(&bus[3]["score"]) < 0.6);
-    // Every keypoint lies inside the image.
-    for p in bus {
-        for k in p["keypoints"].as_array().unwrap() {
-            assert!((0.0..=810.0).contains(&f(&k[0])) && (0.0..=1080.0).contains(&f(&k[1])));
+    // Every keypoint lies inside the image, or is null.
+    for (line, (w, h)) in lines.iter().zip([(810.0, 1080.0), (1280.0, 720.0)]) {
+        for p in line["people"].as_array().unwrap() {
+            for k in p["keypoints"].as_array().unwrap().iter().filter(|k| !k.is_null()) {
+                assert!((0.0..w).contains(&f(&k[0])) && (0.0..h).contains(&f(&k[1])), "{k}");
+            }
         }
+    }
+    // zidane.jpg: both men's hips and legs are below the frame, so missing, not on the last row.
+    for p in lines[1]["people"].as_array().unwrap() {
+        let kps = p["keypoints"].as_array().unwrap();
+        assert!(kps[15].is_null() && kps[16].is_null(), "ankles: {} {}", kps[15], kps[16]);
+        assert!(kps[0].is_array(), "the nose is seen");
     }
 }
 
