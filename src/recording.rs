@@ -5,6 +5,9 @@
 //! `.png`. Frame stamps come from an optional `stamps.txt` (`NNNNNN SECONDS` per line), else
 //! from the frame rate. Recorded detections are JSON lines, the `detect --json` schema plus
 //! `"frame": "NNNNNN"` and `"stamp": seconds`, one line per frame.
+//!
+//! Colour images and detection records must have camera_info's size: keypoints are
+//! deprojected with its intrinsics, so another size is refused naming the frame and both sizes.
 
 use std::collections::HashMap;
 use std::io::BufRead;
@@ -123,6 +126,44 @@ impl FrameFolder {
     pub fn get(&self, name: &str) -> Option<&FrameEntry> {
         self.frames.iter().find(|f| f.name == name)
     }
+
+    fn camera_info_size(&self) -> (u32, u32) {
+        (self.intrinsics.width, self.intrinsics.height)
+    }
+
+    /// Refuses frame `entry`'s colour image when its `(width, height)` is not camera_info's.
+    pub fn check_colour_size(&self, entry: &FrameEntry, size: (u32, u32)) -> Result<()> {
+        let ((w, h), (cw, ch)) = (size, self.camera_info_size());
+        if (w, h) == (cw, ch) {
+            return Ok(());
+        }
+        let path = entry.color.as_deref().unwrap_or(&self.dir);
+        Err(Error::input(
+            path,
+            format!("frame {}: the colour image is {w}x{h} but camera_info.yaml says {cw}x{ch}", entry.name),
+        )
+        .with_hint("use the camera_info of the stream the images came from (the same resolution), or record again"))
+    }
+
+    /// Refuses a recorded detections line (of file `path`) made on an image of another size
+    /// than camera_info's.
+    pub fn check_detections_size(&self, path: &Path, record: &DetectionRecord) -> Result<()> {
+        let ((w, h), (cw, ch)) = ((record.width, record.height), self.camera_info_size());
+        if (w, h) == (cw, ch) {
+            return Ok(());
+        }
+        let frame = record.frame.as_deref().unwrap_or("?");
+        Err(Error::input(
+            path,
+            format!(
+                "frame {frame}: the detections were made on a {w}x{h} image but {} says {cw}x{ch}",
+                self.dir.join("camera_info.yaml").display()
+            ),
+        )
+        .with_hint(
+            "use the camera_info of the stream the images came from, or run detect again on this recording's colour frames",
+        ))
+    }
 }
 
 /// Reads a detections JSON-lines file; every line must name its frame.
@@ -179,6 +220,40 @@ mod tests {
         assert_eq!(r[0].people[0].keypoints[5], [1.0, 2.0, 0.9]);
         let line = serde_json::to_value(&r[0]).unwrap();
         assert!(line["people"][0]["keypoints"][4].is_null(), "{line}");
+    }
+
+    #[test]
+    fn sizes_other_than_camera_info_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir_all(dir.path().join("depth")).unwrap();
+        std::fs::write(dir.path().join("depth/000001.pfm"), b"").unwrap();
+        std::fs::write(
+            dir.path().join("camera_info.yaml"),
+            "width: 640\nheight: 360\nK: [500, 0, 320, 0, 500, 180, 0, 0, 1]\n",
+        )
+        .unwrap();
+        let folder = FrameFolder::open(dir.path(), 30.0).unwrap();
+        let entry = &folder.frames[0];
+        folder.check_colour_size(entry, (640, 360)).unwrap();
+        let e = folder.check_colour_size(entry, (1280, 720)).unwrap_err();
+        let text = e.to_string();
+        assert!(text.contains("frame 000001") && text.contains("1280x720") && text.contains("640x360"), "{text}");
+        assert!(e.hint().unwrap().contains("camera_info of the stream"));
+        let mut record = DetectionRecord {
+            frame: Some("000001".into()),
+            stamp: None,
+            image: None,
+            width: 640,
+            height: 360,
+            people: vec![],
+        };
+        let path = dir.path().join("d.jsonl");
+        folder.check_detections_size(&path, &record).unwrap();
+        record.height = 480;
+        let e = folder.check_detections_size(&path, &record).unwrap_err();
+        let text = e.to_string();
+        assert!(text.contains("d.jsonl") && text.contains("frame 000001") && text.contains("640x480"), "{text}");
+        assert!(text.contains("640x360") && e.exit_code() == 2, "{text}");
     }
 
     #[test]

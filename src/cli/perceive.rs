@@ -130,6 +130,7 @@ pub fn run(args: PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<
             .into_iter()
             .map(|r| {
                 let name = r.frame.clone().expect("checked by read_detections");
+                folder.check_detections_size(path, &r)?;
                 let entry = folder.get(&name).cloned().ok_or_else(|| {
                     Error::input(
                         path,
@@ -151,6 +152,9 @@ pub fn run(args: PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<
             (Some(path), true) => Some(read_rgb(path)?),
             _ => None,
         };
+        if let Some(image) = &color {
+            folder.check_colour_size(&entry, image.dimensions())?;
+        }
         let people = match (detections, detector.as_mut()) {
             (Some(people), _) => people,
             (None, Some(det)) => {

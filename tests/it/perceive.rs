@@ -156,6 +156,33 @@ fn bad_recordings_are_refused_clearly() {
 }
 
 #[test]
+fn images_and_detections_of_another_size_than_camera_info_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    write_recording(dir.path(), scene("walk in a circle"), 0.0, 2, 0.5, 7);
+    let check = |out: std::process::Output, needles: &[&str]| {
+        assert_eq!(code(&out), 2, "{}", stderr(&out));
+        let err = stderr(&out);
+        assert!(needles.iter().all(|n| err.contains(n)), "wanted {needles:?} in: {err}");
+        assert!(err.contains("hint: use the camera_info of the stream") && !err.contains("panicked"), "{err}");
+        assert_eq!(json_lines(&out).last().unwrap()["exit_code"], 2);
+    };
+    // Colour frames of 320x180 on a 640x360 camera_info: replayed with drawing, and through the network.
+    std::fs::create_dir_all(dir.path().join("color")).unwrap();
+    for i in 0..2 {
+        image::RgbImage::new(320, 180).save(dir.path().join(format!("color/{i:06}.png"))).unwrap();
+    }
+    let pics = dir.path().join("annotated");
+    let needles = ["color/000000.png", "frame 000000", "320x180", "640x360"];
+    check(perceive(dir.path(), &["--annotate", pics.to_str().unwrap()]), &needles);
+    check(run(&["perceive", "--json", "--frames", dir.path().to_str().unwrap()]), &needles);
+    std::fs::remove_dir_all(dir.path().join("color")).unwrap();
+    // Detections recorded at 640x360 against a camera_info of 1280x720.
+    let full = crate::synthetic::d435_intrinsics(1.0);
+    std::fs::write(dir.path().join("camera_info.yaml"), camera_info_yaml(&full)).unwrap();
+    check(perceive(dir.path(), &[]), &["detections.jsonl", "frame 000000", "640x360", "1280x720"]);
+}
+
+#[test]
 fn the_bundled_sample_recording_runs() {
     let rec = data("recording");
     let out = perceive(&rec, &[]);
