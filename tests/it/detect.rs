@@ -214,6 +214,39 @@ fn bad_images_are_named_and_the_others_still_processed() {
 }
 
 #[test]
+fn truncated_images_are_errors_not_empty_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = std::fs::read(data("images/zidane.jpg")).unwrap();
+    let jpeg = dir.path().join("zidane-cut.jpg");
+    std::fs::write(&jpeg, &full[..full.len() * 6 / 10]).unwrap();
+    let mut png_bytes = std::io::Cursor::new(Vec::new());
+    image::open(data("images/zidane.jpg")).unwrap().write_to(&mut png_bytes, image::ImageFormat::Png).unwrap();
+    let png_bytes = png_bytes.into_inner();
+    let png = dir.path().join("zidane-cut.png");
+    std::fs::write(&png, &png_bytes[..png_bytes.len() * 6 / 10]).unwrap();
+    for (path, kind) in [(&jpeg, "JPEG"), (&png, "PNG")] {
+        let out = run(&["detect", "--json", path.to_str().unwrap()]);
+        assert_eq!(code(&out), 2, "{}", stdout(&out));
+        let err = stderr(&out);
+        let name = path.file_name().unwrap().to_str().unwrap();
+        assert!(err.contains(name) && err.contains(&format!("truncated or corrupt {kind}")), "{err}");
+        assert!(err.contains("re-record or remove it") && !err.contains("panicked"), "{err}");
+        // CI gets one error object, no "0 people" record.
+        let lines = json_lines(&out);
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        assert_eq!(lines[0]["exit_code"], 2);
+        assert!(lines[0]["error"].as_str().unwrap().contains(&format!("{name}: truncated or corrupt {kind}")));
+        assert!(lines[0]["hint"].as_str().unwrap().contains("re-record or remove it"));
+    }
+    // Among good images: named as a failure, the good one still processed.
+    let out = run(&["detect", "--json", jpeg.to_str().unwrap(), data("images/zidane.jpg").to_str().unwrap()]);
+    assert_eq!(code(&out), 2);
+    let lines = json_lines(&out);
+    assert!(lines[0]["error"].as_str().unwrap().contains("truncated or corrupt JPEG"), "{lines:?}");
+    assert_eq!(lines[1]["people"].as_array().unwrap().len(), 2);
+}
+
+#[test]
 fn usage_errors_exit_2() {
     assert_eq!(code(&run(&["detect"])), 2);
     assert_eq!(code(&run(&["detect", "--no-such-flag", "x.jpg"])), 2);

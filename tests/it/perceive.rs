@@ -183,6 +183,35 @@ fn images_and_detections_of_another_size_than_camera_info_are_refused() {
 }
 
 #[test]
+fn a_truncated_colour_frame_is_an_error_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("color")).unwrap();
+    std::fs::create_dir_all(dir.path().join("depth")).unwrap();
+    let intr = crate::synthetic::d435_intrinsics(1.0);
+    std::fs::write(dir.path().join("camera_info.yaml"), camera_info_yaml(&intr)).unwrap();
+    let full = std::fs::read(data("images/zidane.jpg")).unwrap();
+    for i in 0..2 {
+        let bytes = if i == 1 { &full[..full.len() * 6 / 10] } else { &full[..] };
+        std::fs::write(dir.path().join(format!("color/{i:06}.jpg")), bytes).unwrap();
+        image::ImageBuffer::<image::Luma<u16>, _>::from_pixel(1280, 720, image::Luma([2500u16]))
+            .save(dir.path().join(format!("depth/{i:06}.png")))
+            .unwrap();
+    }
+    let out = run(&["perceive", "--json", "--frames", dir.path().to_str().unwrap()]);
+    assert_eq!(code(&out), 2, "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("color/000001.jpg: truncated or corrupt JPEG") && err.contains("re-record or remove it"),
+        "{err}"
+    );
+    let lines = json_lines(&out);
+    assert_eq!(lines.len(), 2, "frame 000000, then the error: {lines:?}");
+    assert_eq!(lines[0]["frame"], "000000");
+    assert_eq!(lines[1]["exit_code"], 2);
+    assert!(lines[1]["error"].as_str().unwrap().contains("000001.jpg"));
+}
+
+#[test]
 fn the_bundled_sample_recording_runs() {
     let rec = data("recording");
     let out = perceive(&rec, &[]);
