@@ -123,6 +123,7 @@ pub struct Settings {
     pub orient: OrientParams,
     pub track: TrackerParams,
     pub fov: FovParams,
+    pub frame: crate::perception::frames::FrameSettings,
     pub ros: crate::ros::settings::RosSettings,
     /// `[targets.NAME]`: Jetsons named once, for `--host NAME` of the remote commands.
     #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
@@ -162,6 +163,8 @@ impl Settings {
         self.lift.validate()?;
         self.track.validate()?;
         self.fov.validate()?;
+        self.orient.validate()?;
+        self.frame.validate()?;
         self.ros.validate()?;
         Ok(())
     }

@@ -115,10 +115,7 @@ pub fn run(args: PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<
     }
     let dir = args.frames.as_ref().ok_or_else(|| Error::usage("give --frames DIR or --bag FILE.bag"))?;
     let folder = FrameFolder::open(dir, args.fps)?;
-    let frame = match &args.extrinsics {
-        Some(path) => OutputFrame::from_extrinsics_file(path)?,
-        None => OutputFrame::default(),
-    };
+    let frame = OutputFrame::for_run(args.extrinsics.as_deref(), &settings.frame)?;
     let params = settings.perceive_params();
     let intrinsics = folder.intrinsics;
     let mut perceiver = Perceiver::new(params, intrinsics, frame.clone());
@@ -197,14 +194,15 @@ fn bag_summary(s: &ReplaySummary) -> String {
 
 /// `perceive --bag`: the live node's pipeline on a recorded bag.
 fn run_bag(bag: &std::path::Path, args: &PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<()> {
-    let frame = match args.extrinsics.as_ref().or(settings.ros.extrinsics.as_ref()) {
-        Some(path) => OutputFrame::from_extrinsics_file(path)?,
-        None => OutputFrame::default(),
-    };
+    let frame = OutputFrame::for_run(
+        args.extrinsics.as_ref().or(settings.ros.extrinsics.as_ref()).map(|p| p.as_path()),
+        &settings.frame,
+    )?;
     let opts = ReplayOptions {
         ros: settings.ros.clone(),
         params: settings.perceive_params(),
         frame,
+        level_frame_id: settings.frame.level_frame_id.clone(),
         depth_scale: settings.lift.depth_scale,
         out_bag: args.out_bag.clone(),
     };

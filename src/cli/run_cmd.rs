@@ -78,10 +78,7 @@ pub fn run(args: RunArgs, settings: &mut Settings, out: &Output) -> Result<()> {
         return Err(Error::usage(format!("ROS master URI '{master_uri}' is not an http:// URI"))
             .with_hint("set ROS_MASTER_URI=http://HOST:11311 (or __master:=)"));
     }
-    let frame = match &settings.ros.extrinsics {
-        Some(path) => OutputFrame::from_extrinsics_file(path)?,
-        None => OutputFrame::default(),
-    };
+    let frame = OutputFrame::for_run(settings.ros.extrinsics.as_deref(), &settings.frame)?;
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(signal, stop.clone())
@@ -94,6 +91,7 @@ pub fn run(args: RunArgs, settings: &mut Settings, out: &Output) -> Result<()> {
         master_uri,
         params: settings.perceive_params(),
         frame,
+        level_frame_id: settings.frame.level_frame_id.clone(),
         depth_scale: settings.lift.depth_scale,
     };
     let last = node::run(opts, Box::new(detector), stop, &mut |s| out.record(&serde_json::json!({ "status": s })))?;

@@ -12,7 +12,7 @@
 use std::path::Path;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
@@ -24,6 +24,36 @@ pub fn optical_to_camera_link(p: [f32; 3]) -> Vector3<f32> {
 /// A `camera_link` point in optical axes.
 pub fn camera_link_to_optical(p: &Vector3<f32>) -> [f32; 3] {
     [-p.y, -p.z, p.x]
+}
+
+/// `[frame]` settings: how to level the camera when no extrinsics are given.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FrameSettings {
+    /// The accelerometer at rest, in the colour optical frame, m/s^2 (the D435i's
+    /// `/camera/accel/sample`, averaged): people are reported in a level frame. `pepper-kit
+    /// run` reads the topic itself when this is not set.
+    pub accel_optical: Option<[f32; 3]>,
+    /// The name of that level frame.
+    pub level_frame_id: String,
+}
+
+impl Default for FrameSettings {
+    fn default() -> Self {
+        FrameSettings { accel_optical: None, level_frame_id: "camera_level".into() }
+    }
+}
+
+impl FrameSettings {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if let Some(a) = self.accel_optical {
+            OutputFrame::levelled(a, &self.level_frame_id).map_err(|e| format!("frame.accel_optical: {e}"))?;
+        }
+        if self.level_frame_id.is_empty() {
+            return Err("frame.level_frame_id must not be empty".into());
+        }
+        Ok(())
+    }
 }
 
 /// The frame people are reported in.
@@ -98,6 +128,24 @@ impl OutputFrame {
             return Err(Error::input(path, "translation must be finite"));
         }
         Ok(OutputFrame { name: f.parent, camera_pose: Isometry3::from_parts(Translation3::new(x, y, z), rotation) })
+    }
+
+    /// The output frame of a run: `base_link` from an extrinsics file, else the level frame of
+    /// the settings' accelerometer reading, else `camera_link`.
+    pub fn for_run(extrinsics: Option<&Path>, settings: &FrameSettings) -> Result<Self> {
+        match (extrinsics, settings.accel_optical) {
+            (Some(path), _) => Self::from_extrinsics_file(path),
+            (None, Some(a)) => Self::levelled(a, &settings.level_frame_id).map_err(|e| {
+                Error::input("frame.accel_optical", e)
+                    .with_hint("give the D435i's accelerometer reading at rest, in m/s^2")
+            }),
+            (None, None) => Ok(OutputFrame::default()),
+        }
+    }
+
+    /// Whether this is `camera_link` itself (no extrinsics, not levelled).
+    pub fn is_camera_link(&self) -> bool {
+        self.name == "camera_link" && self.camera_pose == Isometry3::identity()
     }
 
     /// The camera's own frame turned level, named `name`: z along `accel_optical` (what an

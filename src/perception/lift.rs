@@ -193,7 +193,8 @@ pub fn lift(
     let mut rays = [None; NUM_KEYPOINTS];
     let mut depths = Vec::with_capacity(NUM_KEYPOINTS);
     for ((out, ray), &[x, y, score]) in keypoints.iter_mut().zip(rays.iter_mut()).zip(person.keypoints.iter()) {
-        if !(score >= params.min_ray_score && x.is_finite() && y.is_finite()) {
+        // A score of 0 is a keypoint the network did not place (outside the image).
+        if !(score > 0.0 && score >= params.min_ray_score && x.is_finite() && y.is_finite()) {
             continue;
         }
         let (u, v) = (x - 0.5, y - 0.5);

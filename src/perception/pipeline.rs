@@ -105,24 +105,51 @@ pub struct Perceiver {
     engaged: Option<u32>,
 }
 
-/// A person hidden behind someone nearer: their keypoints took the nearer person's depth, so
-/// their depth is much less than the size of their torso in the image says (an adult's
-/// `assumed_torso_length_m`, neck to pelvis, spans `focal x length / depth` pixels). The
-/// tracker carries them through the moment instead.
-pub fn hidden_behind_someone(person: &Person3D, params: &OrientParams) -> bool {
+/// Drops the depth of keypoints hidden behind someone nearer, which took the nearer person's
+/// depth. A person partly hidden so overlaps another in the image, has their torso not all
+/// seen (four shoulders and hips), and keypoints much nearer than the size of their torso in
+/// the image says (an adult's `assumed_torso_length_m`, neck to pelvis, spans
+/// `focal x length / depth` pixels); those keypoints lose their 3D point and the person's
+/// depth is taken from the rest. A child in front of an adult is seen whole and keeps all.
+pub fn drop_occluded_depths(people: &mut [Person3D], params: &OrientParams) {
     use super::keypoints::Kp;
-    let Some(depth) = person.depth_m else { return false };
-    let px = |a: Kp, b: Kp| {
-        let (pa, pb) = (person.detection.kp(a), person.detection.kp(b));
-        (pa[2] >= params.seen_score && pb[2] >= params.seen_score)
-            .then(|| [(pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0])
+    let torso = [Kp::LeftShoulder, Kp::RightShoulder, Kp::LeftHip, Kp::RightHip];
+    let overlaps = |a: &[f32; 4], b: &[f32; 4]| {
+        let w = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+        let h = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+        w * h > 0.1 * (a[2] - a[0]) * (a[3] - a[1])
     };
-    let (Some(neck), Some(hips)) = (px(Kp::LeftShoulder, Kp::RightShoulder), px(Kp::LeftHip, Kp::RightHip)) else {
-        return false;
-    };
-    let torso_px = (neck[0] - hips[0]).hypot(neck[1] - hips[1]);
-    let by_size = person.focal_px * params.assumed_torso_length_m / torso_px.max(1.0);
-    depth < 0.7 * by_size
+    let boxes: Vec<[f32; 4]> = people.iter().map(|p| p.detection.bbox).collect();
+    for (i, person) in people.iter_mut().enumerate() {
+        let d = &person.detection;
+        if torso.iter().all(|&k| d.kp(k)[2] >= params.seen_score)
+            || !boxes.iter().enumerate().any(|(j, other)| j != i && overlaps(&d.bbox, other))
+        {
+            continue;
+        }
+        let placed = |a: Kp, b: Kp| {
+            let (pa, pb) = (d.kp(a), d.kp(b));
+            (pa[2] > 0.0 && pb[2] > 0.0).then(|| [(pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0])
+        };
+        let (Some(neck), Some(hips)) = (placed(Kp::LeftShoulder, Kp::RightShoulder), placed(Kp::LeftHip, Kp::RightHip))
+        else {
+            continue;
+        };
+        let torso_px = (neck[0] - hips[0]).hypot(neck[1] - hips[1]);
+        let by_size = person.focal_px * params.assumed_torso_length_m / torso_px.max(1.0);
+        let mut depths = Vec::new();
+        for k in 0..person.keypoints.len() {
+            let (Some(q), Some(ray)) = (person.keypoints[k], person.rays[k]) else { continue };
+            let z = (q - person.camera).norm() / ray.norm().max(1e-6);
+            if z < 0.8 * by_size {
+                person.keypoints[k] = None;
+            } else {
+                depths.push(z);
+            }
+        }
+        depths.sort_unstable_by(f32::total_cmp);
+        person.depth_m = (!depths.is_empty()).then(|| depths[depths.len() / 2]).or(Some(by_size));
+    }
 }
 
 fn arr(v: &Vector3<f32>) -> [f32; 3] {
@@ -174,14 +201,14 @@ impl Perceiver {
         depth: &(impl DepthLookup + ?Sized),
     ) -> FrameState {
         let p = &self.params;
-        let lifted: Vec<Person3D> =
+        let mut lifted: Vec<Person3D> =
             detections.iter().map(|d| lift(d, depth, &self.intrinsics, &self.frame, &p.lift)).collect();
+        drop_occluded_depths(&mut lifted, &p.orient);
         let camera = self.frame.camera_position();
         // The people the tracker can place (those with a position), and where each came from.
         let (indices, observations): (Vec<usize>, Vec<Observation>) = lifted
             .iter()
             .enumerate()
-            .filter(|(_, person)| !hidden_behind_someone(person, &p.orient))
             .filter_map(|(i, person)| {
                 let o = orient(person, &p.orient, p.lift.depth_noise_per_m2);
                 let position = pelvis(person, &o, &p.orient)?;

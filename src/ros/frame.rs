@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use super::image::{stamp_secs, to_depth, to_intrinsics, to_isometry, to_rgb};
 use super::msgs::{realsense2_camera, sensor_msgs};
 use super::publish::{FrameMessages, MarkerStyle, frame_messages};
+use super::publish::{header, transform};
 use super::settings::{DepthMode, RosSettings};
 use crate::error::Result;
 use crate::perception::Person2D;
@@ -33,6 +34,24 @@ pub struct Camera {
     pub colour_info: Option<sensor_msgs::CameraInfo>,
     pub depth_info: Option<sensor_msgs::CameraInfo>,
     pub extrinsics: Option<realsense2_camera::Extrinsics>,
+    /// The accelerometer's reading, averaged, in its optical frame (m/s^2).
+    pub accel: Option<[f32; 3]>,
+}
+
+impl Camera {
+    /// Adds an accelerometer sample to the running average (a time constant of some 20
+    /// samples: the camera's vibration averages out, a head that tilts is followed).
+    pub fn add_accel(&mut self, m: &sensor_msgs::Imu) {
+        let a = &m.linear_acceleration;
+        let sample = [a.x as f32, a.y as f32, a.z as f32];
+        if !sample.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        self.accel = Some(match self.accel {
+            None => sample,
+            Some(mean) => std::array::from_fn(|i| mean[i] + 0.05 * (sample[i] - mean[i])),
+        });
+    }
 }
 
 /// The resolved input topic names, for messages that name them.
@@ -70,6 +89,8 @@ pub struct FrameProcessor {
     detector: Box<dyn Detect>,
     perceiver: Option<Perceiver>,
     style: MarkerStyle,
+    /// Level the output frame by the accelerometer, as the frame of this name.
+    level_by_accel: Option<String>,
 }
 
 fn refuse<T>(kind: &'static str, text: String) -> std::result::Result<T, Refusal> {
@@ -106,7 +127,32 @@ impl FrameProcessor {
             fov_deg: params.fov.fov_deg,
         };
         let depth_mode = ros.depth_mode;
-        FrameProcessor { params, frame, depth_mode, depth_scale, topics, detector, perceiver: None, style }
+        FrameProcessor {
+            params,
+            frame,
+            depth_mode,
+            depth_scale,
+            topics,
+            detector,
+            perceiver: None,
+            style,
+            level_by_accel: None,
+        }
+    }
+
+    /// Reports people in a level frame named `name`, from the camera's accelerometer
+    /// ([`Camera::accel`]), while it reads at rest; in `camera_link` until it has.
+    pub fn level_by_accel(mut self, name: &str) -> Self {
+        self.level_by_accel = Some(name.to_string());
+        self
+    }
+
+    /// The output frame for this frame's accelerometer reading.
+    fn output_frame(&self, camera: &Camera) -> OutputFrame {
+        match (&self.level_by_accel, camera.accel) {
+            (Some(name), Some(a)) => OutputFrame::levelled(a, name).unwrap_or_else(|_| self.frame.clone()),
+            _ => self.frame.clone(),
+        }
     }
 
     /// The depth camera and extrinsics of unaligned depth, checked against the image.
@@ -161,10 +207,13 @@ impl FrameProcessor {
         let people =
             self.detector.detect(&rgb).or_else(|e| refuse("detect", format!("the pose network failed: {e}")))?;
         let network = started.elapsed();
+        let frame = self.output_frame(camera);
         let perceiver = match &mut self.perceiver {
-            Some(p) if p.intrinsics == intrinsics => p,
-            slot => slot.insert(Perceiver::new(self.params.clone(), intrinsics, self.frame.clone())),
+            Some(p) if p.intrinsics == intrinsics && p.frame.name == frame.name => p,
+            slot => slot.insert(Perceiver::new(self.params.clone(), intrinsics, frame.clone())),
         };
+        // The head tilts: the level frame follows the accelerometer, the tracks stay.
+        perceiver.frame = frame.clone();
         let stamp = stamp_secs(&colour.header);
         let name = format!("{}.{:09}", colour.header.stamp.secs as u32, colour.header.stamp.nsecs);
         let state = match &unaligned {
@@ -179,7 +228,13 @@ impl FrameProcessor {
                 perceiver.process_lookup(&name, stamp, &people, &lookup)
             }
         };
-        let messages = frame_messages(&state, &colour.header.stamp, (colour.width, colour.height), &self.style);
+        let mut messages = frame_messages(&state, &colour.header.stamp, (colour.width, colour.height), &self.style);
+        if self.level_by_accel.is_some() && !frame.is_camera_link() {
+            // Where the level frame is, for RViz and tf: under camera_link, rotated only.
+            let h = header(&colour.header.stamp, "camera_link");
+            let rotation = frame.camera_pose.rotation.inverse();
+            messages.tf.transforms.push(transform(&h, frame.name.clone(), &nalgebra::Vector3::zeros(), &rotation));
+        }
         Ok(Processed { state, messages, network })
     }
 }

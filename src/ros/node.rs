@@ -38,6 +38,8 @@ pub struct NodeOptions {
     pub master_uri: String,
     pub params: PerceiveParams,
     pub frame: OutputFrame,
+    /// The name of the frame levelled by the accelerometer (`frame.level_frame_id`).
+    pub level_frame_id: String,
     /// Metres per unit of 16UC1 depth.
     pub depth_scale: f32,
 }
@@ -272,6 +274,7 @@ impl Worker {
                             colour_info: guard.1.colour_info.clone(),
                             depth_info: guard.1.depth_info.clone(),
                             extrinsics: guard.1.extrinsics.clone(),
+                            accel: guard.1.accel,
                         };
                         break Some((colour, depth, camera));
                     }
@@ -574,6 +577,14 @@ async fn run_async(
         tasks.push(subscribe(&nh, &t.depth_info, 1, &shared, |s: &Shared, m| s.inbox().1.depth_info = Some(m)).await?);
         tasks.push(subscribe(&nh, &t.extrinsics, 1, &shared, |s: &Shared, m| s.inbox().1.extrinsics = Some(m)).await?);
     }
+    // Without extrinsics or a fixed reading, the accelerometer levels the output frame.
+    let accel = (!opts.ros.accel_topic.is_empty() && opts.frame.is_camera_link())
+        .then(|| opts.names.resolve(&opts.ros.accel_topic));
+    if let Some(accel) = &accel {
+        tasks.push(
+            subscribe(&nh, accel, 20, &shared, |s: &Shared, m: sensor_msgs::Imu| s.inbox().1.add_accel(&m)).await?,
+        );
+    }
     let mut outputs = Outputs::new(nh.clone(), topics.clone()).await?;
     tracing::info!(
         "listening on {} and {} ({:?} depth); publishing {}, {}, {}, {}",
@@ -587,7 +598,7 @@ async fn run_async(
     );
 
     let (tx, mut rx) = mpsc::unbounded_channel::<Published>();
-    let frames = FrameProcessor::new(
+    let mut frames = FrameProcessor::new(
         &opts.ros,
         opts.params.clone(),
         opts.frame.clone(),
@@ -595,6 +606,9 @@ async fn run_async(
         topics.input.clone(),
         detector,
     );
+    if accel.is_some() {
+        frames = frames.level_by_accel(&opts.level_frame_id);
+    }
     let worker =
         Worker { frames, topics: topics.clone(), camera_timeout_s: opts.ros.camera_timeout_s, once: Once::default() };
     let worker_shared = shared.clone();

@@ -48,7 +48,7 @@ pub struct MarkerStyle {
     pub fov_deg: f32,
 }
 
-fn header(stamp: &Time, frame_id: &str) -> std_msgs::Header {
+pub(crate) fn header(stamp: &Time, frame_id: &str) -> std_msgs::Header {
     std_msgs::Header { seq: 0, stamp: stamp.clone(), frame_id: frame_id.to_string() }
 }
 
@@ -150,7 +150,7 @@ fn gaze_rotation(yaw_deg: f32) -> UnitQuaternion<f32> {
     UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z])))
 }
 
-fn transform(
+pub(crate) fn transform(
     h: &std_msgs::Header,
     child: String,
     at: &Vector3<f32>,

@@ -44,6 +44,8 @@ pub struct ReplayOptions {
     pub ros: RosSettings,
     pub params: PerceiveParams,
     pub frame: OutputFrame,
+    /// The name of the frame levelled by a recorded accelerometer (`frame.level_frame_id`).
+    pub level_frame_id: String,
     /// Metres per unit of 16UC1 depth.
     pub depth_scale: f32,
     /// Write the input and the output topics into this bag.
@@ -257,6 +259,14 @@ pub fn replay(
         input.clone(),
         detector,
     );
+    // A recorded accelerometer levels the output frame when nothing else places the camera.
+    let accel = (!opts.ros.accel_topic.is_empty() && opts.frame.is_camera_link())
+        .then(|| names.resolve(&opts.ros.accel_topic))
+        .filter(|t| bag.connections().iter().any(|c| &c.topic == t));
+    if let Some(t) = &accel {
+        frames = frames.level_by_accel(&opts.level_frame_id);
+        wanted.push(("accel", t));
+    }
     let mut out = match &opts.out_bag {
         Some(p) => Some(OutBag::create(p, &bag, &names.node)?),
         None => None,
@@ -306,6 +316,8 @@ pub fn replay(
             }
         } else if topic == input.colour_info {
             camera.colour_info = Some(decode(&bag, &m)?);
+        } else if accel.as_deref() == Some(topic) {
+            camera.add_accel(&decode::<sensor_msgs::Imu>(&bag, &m)?);
         } else if opts.ros.depth_mode == DepthMode::Unaligned && topic == input.depth_info {
             camera.depth_info = Some(decode(&bag, &m)?);
         } else if opts.ros.depth_mode == DepthMode::Unaligned && topic == input.extrinsics {

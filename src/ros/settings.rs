@@ -32,6 +32,10 @@ pub struct RosSettings {
     pub depth_topic: String,
     pub depth_info_topic: String,
     pub extrinsics_topic: String,
+    /// The D435i's accelerometer (sensor_msgs/Imu; realsense2_camera with enable_accel:=true).
+    /// Without extrinsics and without `frame.accel_optical`, its reading levels the output
+    /// frame (`frame.level_frame_id`, published on /tf under camera_link). Empty: not read.
+    pub accel_topic: String,
     /// Colour and depth stamps this close (seconds) belong to one frame.
     pub sync_slop_s: f64,
     /// Pose of camera_link in base_link (YAML, as `perceive --extrinsics`): report people in base_link.
@@ -58,6 +62,7 @@ impl Default for RosSettings {
             depth_topic: "camera/depth/image_rect_raw".into(),
             depth_info_topic: "camera/depth/camera_info".into(),
             extrinsics_topic: "camera/extrinsics/depth_to_color".into(),
+            accel_topic: "camera/accel/sample".into(),
             sync_slop_s: 0.02,
             extrinsics: None,
             status_period_s: 5.0,
@@ -88,7 +93,10 @@ impl RosSettings {
             ("ros.depth_topic", &self.depth_topic),
             ("ros.depth_info_topic", &self.depth_info_topic),
             ("ros.extrinsics_topic", &self.extrinsics_topic),
-        ] {
+        ]
+        .into_iter()
+        .chain((!self.accel_topic.is_empty()).then_some(("ros.accel_topic", &self.accel_topic)))
+        {
             if !super::names::is_legal(name) {
                 return Err(format!("{key} = {name:?} is not a legal ROS name"));
             }

@@ -241,6 +241,11 @@ fn run_publishes_the_people_of_a_real_photo() {
         for (name, coco) in [("nose", 0), ("left_eye", 1), ("right_shoulder", 6), ("left_hip", 11), ("right_ankle", 16)]
         {
             let k = &nearest["keypoints"][coco];
+            if k.is_null() {
+                // Outside the image: not placed, and not visible in the message.
+                assert_eq!(j[name]["visible"].as_f64(), Some(0.0), "{name}");
+                continue;
+            }
             let (x, y) = (k[0].as_f64().unwrap(), k[1].as_f64().unwrap());
             assert!((j[name]["x"].as_f64().unwrap() - x.floor()).abs() <= 1.0, "{name} x");
             assert!((j[name]["y"].as_f64().unwrap() - y.floor()).abs() <= 1.0, "{name} y");
@@ -406,8 +411,17 @@ fn rostopic_reads_the_runtime_topics() {
     assert!(ok && fov.contains("person_ID") && fov.contains("body_orientation"), "{fov}");
     let (ok, kind) = rostopic(&["type", "/humans/fov"]);
     assert!(ok && kind.trim() == "people_det_msgs/HumanDetectionFovArray", "{kind}");
+    // A body tracked now (the list also keeps the topics of people tracked a moment).
+    let (_, tracked) = rostopic(&["echo", "-n", "1", "/humans/bodies/tracked"]);
+    let id = tracked
+        .split(['[', ']', ',', '\'', '"', ' ', '\n'])
+        .find(|w| w.starts_with('b'))
+        .unwrap_or_else(|| panic!("no ids: {tracked}"));
     let (_, list) = rostopic(&["list"]);
-    let body = list.lines().find(|l| l.ends_with("/skeleton2d")).unwrap_or_else(|| panic!("no skeleton2d: {list}"));
+    let body = list
+        .lines()
+        .find(|l| l.ends_with(&format!("/{id}/skeleton2d")))
+        .unwrap_or_else(|| panic!("no skeleton2d of {id}: {list}"));
     let (ok, skel) = rostopic(&["echo", "-n", "1", body]);
     assert!(ok && skel.matches("x:").count() == 18, "{skel}");
     let position = body.replace("/skeleton2d", "/position");
