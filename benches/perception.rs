@@ -1,12 +1,23 @@
 //! Benchmarks of the perception stages and of `cad build`, on this machine:
-//! `cargo bench --bench perception` (a markdown table on stdout; docs/performance.md has the
+//! `cargo bench --bench perception` (markdown tables on stdout; docs/performance.md has the
 //! figures). Each stage runs many times; the median and the 90th percentile are reported.
 //!
-//! - preprocessing of a 1280x720 frame (letterbox, resize, CHW float);
-//! - the network alone (`session.run` and the output copy) on the CPU;
+//! - preprocessing of a 1280x720 frame (letterbox, resize, CHW float), rect and square;
+//! - the bare network (`session.run`, output not copied) on the CPU, rect (640x384, the
+//!   dynamic model, the default) and square (640x640, the static model);
 //! - decoding and NMS of its output;
 //! - lift + orient + track + field of view for 1 and for 10 people (simulated scene);
-//! - the whole frame (all of the above) on the CPU;
+//! - **the whole frame as a user runs it**: a sequence of 1280x720 JPEG and PNG files (made
+//!   once in target/bench-frames from the sample photos, shifted and cropped so each differs)
+//!   through the code `pepper-kit detect` runs ([`pepper_kit::cli::sequence`]): file decoding,
+//!   preprocessing, the network, decode + NMS, then lift/orient/track/FOV; one thread, and
+//!   pipelined (decoding a frame ahead on a second thread). Frames per second over the whole
+//!   sequence against `1 / session.run` measured in the same run;
+//! - rect against square: the people found on the two sample photos (count, box IoU,
+//!   keypoint distances) and the speed gain;
+//! - Ultralytics' own `predict` on the same sequences (benches/ultralytics_predict.py) when a
+//!   Python with `ultralytics` is found: `$PEPPER_KIT_ULTRALYTICS_PYTHON`, else
+//!   target/bench-venv/bin/python;
 //! - building the four CAD parts.
 
 #[path = "../tests/it/synthetic/mod.rs"]
@@ -14,16 +25,26 @@
 mod synthetic;
 
 use std::hint::black_box;
-use std::path::Path;
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use image::RgbImage;
+use pepper_kit::cli::sequence::detect_images_ahead;
 use pepper_kit::config::Settings;
+use pepper_kit::perception::decode::{decode, iou};
 use pepper_kit::perception::depth::{DepthData, DepthImage};
 use pepper_kit::perception::frames::OutputFrame;
-use pepper_kit::perception::model::{Detector, PoseModel};
+use pepper_kit::perception::model::{Detector, InputShape, PoseModel};
 use pepper_kit::perception::pipeline::{PerceiveParams, Perceiver};
+use pepper_kit::perception::{Person2D, model::anchors_for};
 use synthetic::body::{Arms, Pose};
 use synthetic::{SensorNoise, Simulator, at, d435_intrinsics};
+
+/// Frames in each benchmark sequence.
+const FRAMES: usize = 60;
+/// Timed passes over each sequence (the median is reported).
+const PASSES: usize = 3;
 
 struct Timing {
     name: String,
@@ -60,40 +81,280 @@ fn crowd(n: usize) -> Vec<Pose> {
         .collect()
 }
 
+fn median(v: &[f64]) -> f64 {
+    percentile(v, 0.5)
+}
+
+fn percentile(v: &[f64], q: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[((v.len() as f64 * q) as usize).min(v.len() - 1)]
+}
+
+/// Frame `i` of the sequence, 1280x720: zidane.jpg shifted (even frames), or a window of
+/// bus.jpg scaled up (odd frames), each a little different from the last.
+fn make_frame(i: usize, zidane: &RgbImage, bus: &RgbImage) -> RgbImage {
+    if i % 2 == 0 {
+        let (dx, dy) = ((i * 37 % 161) as i64 - 80, (i * 23 % 61) as i64 - 30);
+        RgbImage::from_fn(1280, 720, |x, y| {
+            let sx = (x as i64 + dx).clamp(0, zidane.width() as i64 - 1) as u32;
+            let sy = (y as i64 + dy).clamp(0, zidane.height() as i64 - 1) as u32;
+            *zidane.get_pixel(sx, sy)
+        })
+    } else {
+        // A 16:9 window of the bus photo, 810 wide, sliding down it.
+        let top = (i * 29 % (1080 - 456)) as u32;
+        let window = image::imageops::crop_imm(bus, 0, top, 810, 456).to_image();
+        image::imageops::resize(&window, 1280, 720, image::imageops::FilterType::Triangle)
+    }
+}
+
+/// The frame sequences as JPEG and PNG files in target/bench-frames (made once).
+fn frame_files(root: &Path) -> [(&'static str, PathBuf, Vec<PathBuf>); 2] {
+    let zidane = image::open(root.join("tests/data/images/zidane.jpg")).expect("zidane.jpg").to_rgb8();
+    let bus = image::open(root.join("tests/data/images/bus.jpg")).expect("bus.jpg").to_rgb8();
+    ["jpg", "png"].map(|ext| {
+        let dir = root.join("target/bench-frames").join(ext);
+        std::fs::create_dir_all(&dir).expect("target/bench-frames");
+        let paths: Vec<PathBuf> = (0..FRAMES).map(|i| dir.join(format!("{i:06}.{ext}"))).collect();
+        for (i, path) in paths.iter().enumerate() {
+            if !path.is_file() {
+                let frame = make_frame(i, &zidane, &bus);
+                let tmp = path.with_extension(format!("tmp.{ext}"));
+                frame.save(&tmp).expect("writing a frame");
+                std::fs::rename(&tmp, path).expect("writing a frame");
+            }
+        }
+        (if ext == "jpg" { "JPEG" } else { "PNG" }, dir, paths)
+    })
+}
+
+/// One pass of `pepper-kit detect`'s loop over `paths` (`ahead` 0: one thread), with
+/// lift/orient/track/FOV after each frame; returns the seconds and the people found.
+fn sequence_pass(det: &mut Detector, paths: &[PathBuf], ahead: usize) -> (f64, usize) {
+    let intr = d435_intrinsics(1.0);
+    let depth =
+        DepthImage { width: 1280, height: 720, data: DepthData::U16 { data: vec![2500; 1280 * 720], scale: 0.001 } };
+    let mut perceiver = Perceiver::new(PerceiveParams::default(), intr, OutputFrame::default());
+    let (mut people, mut stamp) = (0, 0.0);
+    let start = Instant::now();
+    let failed = detect_images_ahead(det, paths, ahead, |path, result| match result {
+        Ok((_, found)) => {
+            people += found.len();
+            stamp += 1.0 / 30.0;
+            black_box(perceiver.process("f", stamp, &found, &depth).unwrap());
+            ControlFlow::Continue(())
+        }
+        Err(e) => ControlFlow::Break(format!("{}: {e}", path.display())),
+    });
+    if let Some(e) = failed {
+        panic!("the benchmark sequence failed: {e}");
+    }
+    (start.elapsed().as_secs_f64(), people)
+}
+
+/// The bare network: `session.run` on a preprocessed zidane frame, output not read.
+fn bare_runs(det: &mut Detector, image: &RgbImage, runs: usize) -> Vec<f64> {
+    det.preprocess(image);
+    det.infer().unwrap(); // warm up
+    (0..runs)
+        .map(|_| {
+            let t = Instant::now();
+            det.infer().unwrap();
+            t.elapsed().as_secs_f64() * 1000.0
+        })
+        .collect()
+}
+
+/// Pairs the people of `a` and `b` greedily by box IoU; for each pair, the IoU, the largest
+/// and mean distances (px) of the keypoints both score >= 0.5, and the lower person score.
+fn agreement(a: &[Person2D], b: &[Person2D]) -> Vec<(f32, f32, f32, f32)> {
+    let mut used = vec![false; b.len()];
+    a.iter()
+        .filter_map(|p| {
+            let (j, q) = b
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| !used[*j])
+                .max_by(|x, y| iou(&p.bbox, &x.1.bbox).total_cmp(&iou(&p.bbox, &y.1.bbox)))?;
+            used[j] = true;
+            let d: Vec<f32> = p
+                .keypoints
+                .iter()
+                .zip(&q.keypoints)
+                .filter(|(k, l)| k[2] >= 0.5 && l[2] >= 0.5)
+                .map(|(k, l)| ((k[0] - l[0]).powi(2) + (k[1] - l[1]).powi(2)).sqrt())
+                .collect();
+            let max = d.iter().copied().fold(0.0, f32::max);
+            let mean = if d.is_empty() { 0.0 } else { d.iter().sum::<f32>() / d.len() as f32 };
+            Some((iou(&p.bbox, &q.bbox), max, mean, p.score.min(q.score)))
+        })
+        .collect()
+}
+
+/// Ultralytics' predict over `dir`, through benches/ultralytics_predict.py, when a Python with
+/// `ultralytics` is there: (frames per second, people in the last pass) or why not.
+fn ultralytics(root: &Path, python: &Path, model: &Path, dir: &Path) -> Result<(f64, u64, String), String> {
+    let out = std::process::Command::new(python)
+        .arg(root.join("benches/ultralytics_predict.py"))
+        .arg(model)
+        .arg(dir)
+        .arg(PASSES.to_string())
+        .output()
+        .map_err(|e| format!("{} does not run: {e}", python.display()))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        return Err(format!("ultralytics_predict.py failed: {}", err.lines().last().unwrap_or("")));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value = text
+        .lines()
+        .rev()
+        .find_map(|l| serde_json::from_str(l).ok())
+        .ok_or_else(|| format!("no JSON from ultralytics_predict.py: {text}"))?;
+    Ok((
+        v["fps"].as_f64().unwrap_or(f64::NAN),
+        v["people"].as_u64().unwrap_or(0),
+        v["ultralytics"].as_str().unwrap_or("?").to_string(),
+    ))
+}
+
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut results = Vec::new();
+    let mut sequence_table = Vec::new();
+    let mut notes = Vec::new();
 
     // The network and the stages around it, on zidane.jpg (1280x720).
     let image = image::open(root.join("tests/data/images/zidane.jpg")).expect("zidane.jpg").to_rgb8();
     let settings = Settings::default();
-    let model = PoseModel::load(&root.join("models/yolo11n-pose.onnx"), &settings.onnxruntime, [640, 640]);
-    match model {
-        Ok(model) => {
-            let mut det = Detector::new(model, settings.detect.decode_params());
-            results.push(time("preprocess 1280x720 (letterbox, resize, CHW)", 200, || {
-                black_box(det.preprocess(&image));
+    let static_path = root.join("models/yolo11n-pose.onnx");
+    let load = |name: &str| PoseModel::load(&root.join(name), &settings.onnxruntime, [640, 640]);
+    match (load("models/yolo11n-pose-dynamic.onnx"), load("models/yolo11n-pose.onnx")) {
+        (Ok(dynamic), Ok(fixed)) => {
+            let params = settings.detect.decode_params();
+            let mut rect = Detector::new(dynamic, params);
+            let mut square = Detector::with_shape(fixed, params, InputShape::Fixed([640, 640]));
+            results.push(time("preprocess 1280x720 -> 640x384 (rect: letterbox, resize, CHW)", 200, || {
+                black_box(rect.preprocess(&image));
             }));
-            let lb = det.preprocess(&image);
-            results.push(time("network alone (session.run + output copy), CPU", 30, || det.infer().unwrap()));
+            results.push(time("preprocess 1280x720 -> 640x640 (square)", 200, || {
+                black_box(square.preprocess(&image));
+            }));
+            let lb = square.preprocess(&image);
+            let raw = square.raw_output().unwrap();
             results.push(time("decode 1x56x8400 + NMS", 200, || {
-                black_box(det.postprocess(&lb));
+                black_box(decode(&raw, anchors_for(640, 640), &lb, &params));
             }));
-            let intr = d435_intrinsics(1.0);
-            let depth = DepthImage {
-                width: 1280,
-                height: 720,
-                data: DepthData::U16 { data: vec![2500; 1280 * 720], scale: 0.001 },
+
+            // The whole frame over the sequences. Other work on the machine comes and goes, so
+            // each pass is paired with the bare network measured just before it.
+            let files = frame_files(root);
+            let mut fps = std::collections::BTreeMap::new();
+            let (mut bare_rect, mut bare_square) = (Vec::new(), Vec::new());
+            for (kind, _, paths) in &files {
+                for (input, det, bare) in
+                    [("rect 640x384", &mut rect, &mut bare_rect), ("square 640x640", &mut square, &mut bare_square)]
+                {
+                    for (mode, ahead) in [("one thread", 0), ("pipelined", pepper_kit::cli::sequence::AHEAD)] {
+                        sequence_pass(det, paths, ahead); // warm up (file cache, buffers)
+                        let (mut rates, mut ratios, mut bares) = (Vec::new(), Vec::new(), Vec::new());
+                        let mut people = 0;
+                        for _ in 0..PASSES {
+                            let runs = bare_runs(det, &image, 8);
+                            let ms = median(&runs);
+                            bare.extend(runs);
+                            let (s, n) = sequence_pass(det, paths, ahead);
+                            let rate = paths.len() as f64 / s;
+                            rates.push(rate);
+                            ratios.push(rate * ms / 1000.0);
+                            bares.push(ms);
+                            people = n;
+                        }
+                        fps.insert((*kind, input, mode), (median(&rates), median(&bares), median(&ratios), people));
+                    }
+                }
+            }
+            for (input, v) in [("rect 640x384", &bare_rect), ("square 640x640", &bare_square)] {
+                let name = format!("network alone (bare session.run), {input}, CPU");
+                results.push(Timing { name, median_ms: median(v), p90_ms: percentile(v, 0.9), runs: v.len() });
+            }
+            // ONNX Runtime's own default, spinning threads, for comparison (bare network only).
+            let spinning = pepper_kit::config::RuntimeSettings { spinning: true, ..settings.onnxruntime.clone() };
+            if let Ok(m) = PoseModel::load(&root.join("models/yolo11n-pose-dynamic.onnx"), &spinning, [640, 640]) {
+                let mut spin = Detector::new(m, params);
+                let v = bare_runs(&mut spin, &image, 24);
+                let name = "network alone (bare session.run), rect 640x384, CPU, spinning threads".to_string();
+                results.push(Timing { name, median_ms: median(&v), p90_ms: percentile(&v, 0.9), runs: v.len() });
+            }
+            for ((kind, input, mode), (f, ms, ratio, people)) in &fps {
+                sequence_table.push(format!(
+                    "| {kind} | {input} | {mode} | {f:.2} | {ms:.1} | {:.2} | {ratio:.3} | {people} |",
+                    1000.0 / ms
+                ));
+            }
+
+            // Rect against square on the two sample photos.
+            for name in ["bus.jpg", "zidane.jpg"] {
+                let photo = image::open(root.join("tests/data/images").join(name)).expect("sample photo").to_rgb8();
+                let (a, b) = (rect.detect(&photo).unwrap(), square.detect(&photo).unwrap());
+                let pairs = agreement(&a, &b);
+                // People both inputs score >= 0.5, and all of them (the unsure ones move more).
+                let sure: Vec<_> = pairs.iter().filter(|p| p.3 >= 0.5).collect();
+                let min_iou = |v: &[&(f32, f32, f32, f32)]| v.iter().map(|p| p.0).fold(1.0, f32::min);
+                let max_kp = sure.iter().map(|p| p.1).fold(0.0, f32::max);
+                let mean_kp = sure.iter().map(|p| p.2).sum::<f32>() / sure.len().max(1) as f32;
+                let lb = rect.preprocess(&photo);
+                notes.push(format!(
+                    "| {name} ({}x{}) | {}x{} | {} | {} | {:.3} ({}) | {:.3} | {max_kp:.2} | {mean_kp:.2} |",
+                    photo.width(),
+                    photo.height(),
+                    lb.dst_w,
+                    lb.dst_h,
+                    a.len(),
+                    b.len(),
+                    min_iou(&sure),
+                    sure.len(),
+                    min_iou(&pairs.iter().collect::<Vec<_>>()),
+                ));
+            }
+            let gain = |kind: &str| {
+                let r = fps[&(kind, "rect 640x384", "pipelined")].0;
+                let s = fps[&(kind, "square 640x640", "pipelined")].0;
+                format!("{kind}: rect {r:.2} fps, square {s:.2} fps, x{:.2}", r / s)
             };
-            let mut perceiver = Perceiver::new(PerceiveParams::default(), intr, OutputFrame::default());
-            let mut stamp = 0.0;
-            results.push(time("whole frame: preprocess + network + decode + lift/orient/track/FOV, CPU", 30, || {
-                let people = det.detect(&image).unwrap();
-                stamp += 1.0 / 30.0;
-                black_box(perceiver.process("f", stamp, &people, &depth).unwrap());
-            }));
+            notes.push(format!("\nSpeed gain of rect over square (pipelined): {}; {}.", gain("JPEG"), gain("PNG")));
+
+            // Ultralytics' own predict on the static model, same sequences.
+            let python = std::env::var_os("PEPPER_KIT_ULTRALYTICS_PYTHON")
+                .map(PathBuf::from)
+                .unwrap_or_else(|| root.join("target/bench-venv/bin/python"));
+            if python.is_file() {
+                for (kind, dir, _) in &files {
+                    match ultralytics(root, &python, &static_path, dir) {
+                        Ok((u, people, version)) => {
+                            let ours = fps[&(*kind, "rect 640x384", "pipelined")].0;
+                            let ours_square = fps[&(*kind, "square 640x640", "pipelined")].0;
+                            sequence_table.push(format!(
+                                "| {kind} | Ultralytics {version} predict, square 640x640 | stream | {u:.2} | | | | {people} |"
+                            ));
+                            notes.push(format!(
+                                "pepper-kit against Ultralytics predict, {kind}: x{:.2} (default, rect), x{:.2} (square, same model).",
+                                ours / u,
+                                ours_square / u
+                            ));
+                        }
+                        Err(e) => notes.push(format!("Ultralytics predict, {kind}: not measured: {e}")),
+                    }
+                }
+            } else {
+                notes.push(format!(
+                    "Ultralytics predict: not measured: no Python with ultralytics at {} (set PEPPER_KIT_ULTRALYTICS_PYTHON; docs/performance.md says how to make one).",
+                    python.display()
+                ));
+            }
         }
-        Err(e) => eprintln!("skipping the network stages: {e}"),
+        (Err(e), _) | (_, Err(e)) => eprintln!("skipping the network stages: {e}"),
     }
 
     // Post-processing only, on simulated scenes.
@@ -133,8 +394,24 @@ fn main() {
     for r in &results {
         println!("| {} | {:.3} | {:.3} | {} |", r.name, r.median_ms, r.p90_ms, r.runs);
     }
-    let find = |prefix: &str| results.iter().find(|r| r.name.starts_with(prefix)).map(|r| r.median_ms);
-    if let (Some(net), Some(whole)) = (find("network alone"), find("whole frame")) {
-        println!("\nWork around the network: {:.1} % of the network's own time.", 100.0 * (whole - net) / net);
+    if !sequence_table.is_empty() {
+        println!(
+            "\nThe whole frame over {FRAMES} files of 1280x720 (decode file, preprocess, network, decode + NMS, lift/orient/track/FOV), median of {PASSES} passes:\n"
+        );
+        println!(
+            "| files | input | mode | fps | session.run (ms) | 1 / session.run | fps x session.run | people |\n|---|---|---|---|---|---|---|---|"
+        );
+        for row in &sequence_table {
+            println!("{row}");
+        }
+        println!(
+            "\nRect (dynamic model) against square (static model) on the sample photos (keypoints both score >= 0.5, of the people scored >= 0.5):\n"
+        );
+        println!(
+            "| photo | rect input | people, rect | people, square | smallest box IoU, people scored >= 0.5 (how many) | smallest box IoU, all | largest keypoint distance (px) | mean keypoint distance (px) |\n|---|---|---|---|---|---|---|---|"
+        );
+    }
+    for n in &notes {
+        println!("{n}");
     }
 }

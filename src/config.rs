@@ -73,12 +73,22 @@ pub struct RuntimeSettings {
     pub provider: Provider,
     /// Intra-op threads (0: ONNX Runtime's choice).
     pub threads: usize,
+    /// Let ONNX Runtime's worker threads spin-wait between operators (its own default). Off,
+    /// they sleep, and the core they would burn decodes the next frame instead
+    /// (`cli::sequence`); on a 2-core CPU that is what lets decoding hide behind the network.
+    pub spinning: bool,
     pub tensorrt: TensorRtSettings,
 }
 
 impl Default for RuntimeSettings {
     fn default() -> Self {
-        RuntimeSettings { library: None, provider: Provider::Cpu, threads: 0, tensorrt: TensorRtSettings::default() }
+        RuntimeSettings {
+            library: None,
+            provider: Provider::Cpu,
+            threads: 0,
+            spinning: false,
+            tensorrt: TensorRtSettings::default(),
+        }
     }
 }
 
@@ -90,19 +100,25 @@ pub struct DetectSettings {
     pub conf: f32,
     pub iou: f32,
     pub max_det: usize,
-    /// Input size `[width, height]` for models with a dynamic input (multiples of 32).
+    /// Input size `[width, height]` for models with a dynamic input (multiples of 32); with
+    /// `rect`, the bound the image is scaled into.
     pub imgsz: [u32; 2],
+    /// With a dynamic model, feed the smallest multiple-of-32 rectangle holding the scaled image
+    /// (Ultralytics' `rect`: 640x384 for a 1280x720 frame) instead of the whole `imgsz`.
+    /// A static model always gets its fixed size.
+    pub rect: bool,
 }
 
 impl Default for DetectSettings {
     fn default() -> Self {
         let d = DecodeParams::default();
         DetectSettings {
-            model: PathBuf::from("models/yolo11n-pose.onnx"),
+            model: PathBuf::from("models/yolo11n-pose-dynamic.onnx"),
             conf: d.conf,
             iou: d.iou,
             max_det: d.max_det,
             imgsz: [640, 640],
+            rect: true,
         }
     }
 }

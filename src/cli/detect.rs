@@ -1,11 +1,14 @@
 //! `pepper-kit detect`: people and keypoints in images, as a table or JSON lines, optionally
-//! with annotated copies of the images.
+//! with annotated copies of the images. The next images are decoded while the network runs
+//! ([`super::sequence`]); the output is in the order of the arguments.
 
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 
 use clap::Args;
 
-use super::images::{annotated_path, read_rgb, write_atomic};
+use super::images::{annotated_path, write_atomic};
+use super::sequence::detect_images;
 use super::{ModelArgs, Output};
 use crate::config::Settings;
 use crate::error::{Error, Result};
@@ -54,10 +57,9 @@ fn table(record: &DetectionRecord) -> String {
 pub fn run(args: DetectArgs, settings: &mut Settings, out: &Output) -> Result<()> {
     let mut detector = args.model.detector(settings)?;
     let mut failures: Vec<(PathBuf, Error)> = Vec::new();
-    for path in &args.images {
-        let result = (|| -> Result<()> {
-            let img = read_rgb(path)?;
-            let people = detector.detect(&img)?;
+    // Decoding and preprocessing run a frame or two ahead on a second thread; results in order.
+    detect_images(&mut detector, &args.images, |path, detected| {
+        let result = detected.and_then(|(img, people)| {
             let record = DetectionRecord {
                 frame: None,
                 stamp: None,
@@ -77,14 +79,15 @@ pub fn run(args: DetectArgs, settings: &mut Settings, out: &Output) -> Result<()
             out.record(&record);
             out.text(table(&record));
             Ok(())
-        })();
+        });
         if let Err(e) = result {
             if args.images.len() > 1 {
                 out.error(&e);
             }
-            failures.push((path.clone(), e));
+            failures.push((path.to_path_buf(), e));
         }
-    }
+        ControlFlow::<()>::Continue(())
+    });
     if failures.len() == 1 && args.images.len() == 1 {
         return Err(failures.pop().expect("one failure").1);
     }

@@ -20,6 +20,7 @@ mod output;
 mod perceive;
 mod provision_cmd;
 mod run_cmd;
+pub mod sequence;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -94,13 +95,13 @@ pub enum Commands {
 /// Options of every command that runs the pose model.
 #[derive(Debug, Args, Clone)]
 pub struct ModelArgs {
-    /// The pose model (.onnx) [default: detect.model, models/yolo11n-pose.onnx].
+    /// The pose model (.onnx) [default: detect.model, models/yolo11n-pose-dynamic.onnx].
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// Execution provider; falls back to CPU with a warning when unavailable [default: onnxruntime.provider].
     #[arg(long, value_enum)]
     pub provider: Option<Provider>,
-    /// Input size WIDTHxHEIGHT for models with a dynamic input [default: detect.imgsz].
+    /// Input size WIDTHxHEIGHT for models with a dynamic input: the bound each image is scaled into, padded only to the next multiple of 32 (detect.rect) [default: detect.imgsz].
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
     pub imgsz: Option<[u32; 2]>,
     /// Keep people scored above this [default: detect.conf, 0.25].
@@ -149,7 +150,8 @@ impl ModelArgs {
         self.apply(settings)?;
         let path = crate::config::resolve_data_path(&settings.detect.model);
         let model = crate::perception::model::PoseModel::load(&path, &settings.onnxruntime, settings.detect.imgsz)?;
-        Ok(crate::perception::model::Detector::new(model, settings.detect.decode_params()))
+        let shape = crate::perception::model::InputShape::for_model(&model.info, settings.detect.rect);
+        Ok(crate::perception::model::Detector::with_shape(model, settings.detect.decode_params(), shape))
     }
 }
 

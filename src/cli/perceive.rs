@@ -2,19 +2,23 @@
 //! the network on the colour frames or replaying recorded detections (`--detections`), or on a
 //! ROS1 bag (`--bag`, through the live node's pipeline; `--out-bag` adds the output topics).
 
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 
 use clap::{ArgGroup, Args};
 
 use super::images::{read_rgb, write_atomic};
+use super::sequence::{AHEAD, Spares, prepare};
 use super::{ModelArgs, Output};
 use crate::config::Settings;
 use crate::error::{Error, Result};
+use crate::perception::Person2D;
+use crate::perception::ahead::run_ahead;
 use crate::perception::annotate::{depth_picture, draw_frame};
 use crate::perception::depth::DepthImage;
 use crate::perception::frames::OutputFrame;
 use crate::perception::pipeline::{FrameState, Perceiver};
-use crate::recording::{FrameFolder, read_detections};
+use crate::recording::{FrameEntry, FrameFolder, read_detections};
 use crate::ros::replay::{ReplayOptions, ReplaySummary, replay};
 use crate::ros::settings::DepthMode;
 
@@ -145,23 +149,38 @@ pub fn run(args: PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<
         Some(_) => None,
         None => Some(args.model.detector(settings)?),
     };
-    for (entry, detections, stamp) in plan {
+    // Depth and colour are read, and the colour preprocessed, a frame or two ahead on a
+    // second thread (results in order; a bad file fails at its own frame, as before).
+    let mut pre = detector.as_ref().map(|d| d.preprocessor());
+    let (back, spare) = Spares::default().split();
+    let want_color = detector.is_some() || args.annotate.is_some();
+    let load = move |(entry, detections, stamp): (FrameEntry, Option<Vec<Person2D>>, f64)| -> Result<_> {
         let depth = DepthImage::load(&entry.depth, scale)?;
-        let color = match (&entry.color, detector.is_some() || args.annotate.is_some()) {
+        let color = match (&entry.color, want_color) {
             (Some(path), true) => Some(read_rgb(path)?),
             _ => None,
         };
+        let prepared = match (&detections, pre.as_mut(), &color) {
+            (None, Some(pre), Some(image)) => Some(prepare(pre, &spare, image)),
+            _ => None,
+        };
+        Ok((entry, detections, stamp, depth, color, prepared))
+    };
+    let mut frame_done = |loaded: Result<_>| -> Result<()> {
+        let (entry, detections, stamp, depth, color, prepared): (FrameEntry, _, _, _, Option<_>, Option<_>) = loaded?;
         let people = match (detections, detector.as_mut()) {
             (Some(people), _) => people,
             (None, Some(det)) => {
-                let image = color.as_ref().ok_or_else(|| {
+                let prepared = prepared.ok_or_else(|| {
                     Error::input(
                         folder.dir.join("color"),
                         format!("frame {} has no colour image to run the network on", entry.name),
                     )
                     .with_hint("add color/NNNNNN.jpg, or pass --detections with recorded detections")
                 })?;
-                det.detect(image)?
+                let people = det.detect_prepared(&prepared);
+                let _ = back.send(prepared);
+                people?
             }
             (None, None) => unreachable!("a detector exists when no detections are given"),
         };
@@ -173,8 +192,15 @@ pub fn run(args: PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<
         }
         out.record(&state);
         out.text(summary(&state));
+        Ok(())
+    };
+    match run_ahead(plan, AHEAD, load, |loaded| match frame_done(loaded) {
+        Ok(()) => ControlFlow::Continue(()),
+        Err(e) => ControlFlow::Break(e),
+    }) {
+        Some(e) => Err(e),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 fn bag_summary(s: &ReplaySummary) -> String {

@@ -1,5 +1,8 @@
 //! Preprocessing exactly as Ultralytics does it: letterbox to the model size (aspect kept,
 //! gray 114 padding split evenly), OpenCV-style bilinear resize, RGB, `/255`, CHW float.
+//! [`Letterbox::rect`] is Ultralytics' `LetterBox(auto=True)` (what `predict` does with a
+//! dynamic model): the smallest stride-multiple rectangle holding the scaled image, 640x384
+//! for a 1280x720 frame. [`Scratch`] keeps the resize buffers between frames.
 //!
 //! The resize reproduces `cv2.resize(..., INTER_LINEAR)` on 8-bit images: half-pixel centres,
 //! no antialiasing, 11-bit fixed-point weights and the rounding of OpenCV's vector path, and
@@ -39,6 +42,27 @@ impl Letterbox {
         let gain = f64::min(dst_h as f64 / src_h as f64, dst_w as f64 / src_w as f64);
         let resized_w = ((src_w as f64 * gain).round_ties_even() as u32).clamp(1, dst_w);
         let resized_h = ((src_h as f64 * gain).round_ties_even() as u32).clamp(1, dst_h);
+        Self::with_resized(src_w, src_h, dst_w, dst_h, resized_w, resized_h)
+    }
+
+    /// Ultralytics' minimal-padding letterbox (`LetterBox(new_shape, auto=True, stride)`): the
+    /// image is scaled to fit `bound_w` x `bound_h` as by [`Letterbox::new`], then padded only
+    /// up to the next multiple of `stride` on each axis, the padding split on both sides.
+    /// 1280x720 into 640x640 at stride 32 gives a 640x384 input (12 rows above, 12 below).
+    pub fn rect(src_w: u32, src_h: u32, bound_w: u32, bound_h: u32, stride: u32) -> Self {
+        let r = f64::min(bound_h as f64 / src_h as f64, bound_w as f64 / src_w as f64);
+        let resized_w = ((src_w as f64 * r).round_ties_even() as u32).clamp(1, bound_w);
+        let resized_h = ((src_h as f64 * r).round_ties_even() as u32).clamp(1, bound_h);
+        let stride = stride.max(1);
+        let dst_w = resized_w + (bound_w - resized_w) % stride;
+        let dst_h = resized_h + (bound_h - resized_h) % stride;
+        Self::with_resized(src_w, src_h, dst_w, dst_h, resized_w, resized_h)
+    }
+
+    /// The mapping for an image resized to `resized_w` x `resized_h` and padded to `dst_w` x
+    /// `dst_h`. The way back is `scale_boxes`': its gain and padding come from the two shapes.
+    fn with_resized(src_w: u32, src_h: u32, dst_w: u32, dst_h: u32, resized_w: u32, resized_h: u32) -> Self {
+        let gain = f64::min(dst_h as f64 / src_h as f64, dst_w as f64 / src_w as f64);
         let dw = (dst_w - resized_w) as f64 / 2.0;
         let dh = (dst_h - resized_h) as f64 / 2.0;
         let undo = |dst: u32, src: u32| ((dst as f64 - src as f64 * gain) / 2.0 - 0.1).round_ties_even();
@@ -62,9 +86,14 @@ impl Letterbox {
         (((x as f64 - self.undo_left) / self.gain) as f32, ((y as f64 - self.undo_top) / self.gain) as f32)
     }
 
+    /// Values in the CHW tensor of this letterbox (`3 x dst_h x dst_w`).
+    pub fn tensor_len(&self) -> usize {
+        3 * self.dst_w as usize * self.dst_h as usize
+    }
+
     /// Fills `tensor` (3 x dst_h x dst_w, CHW, RGB, 0..1) from a packed RGB8 image.
-    /// `scratch` is reused between calls to hold the resized image.
-    pub fn apply(&self, rgb: &[u8], tensor: &mut [f32], scratch: &mut Vec<u8>) {
+    /// `scratch` is reused between calls (the resized image, the resize's taps and rows).
+    pub fn apply(&self, rgb: &[u8], tensor: &mut [f32], scratch: &mut Scratch) {
         let (sw, sh) = (self.src_w as usize, self.src_h as usize);
         let (dw, dh) = (self.dst_w as usize, self.dst_h as usize);
         let (rw, rh) = (self.resized_w as usize, self.resized_h as usize);
@@ -73,9 +102,9 @@ impl Letterbox {
         let resized: &[u8] = if (rw, rh) == (sw, sh) {
             rgb
         } else {
-            scratch.resize(rw * rh * 3, 0);
-            resize_linear_rgb8(rgb, sw, sh, scratch, rw, rh);
-            scratch
+            scratch.resized.resize(rw * rh * 3, 0);
+            scratch.resizer.resize(rgb, sw, sh, &mut scratch.resized, rw, rh);
+            &scratch.resized
         };
         let pad = PAD_VALUE as f32 / 255.0;
         let plane = dw * dh;
@@ -97,6 +126,13 @@ impl Letterbox {
             }
         }
     }
+}
+
+/// Buffers of [`Letterbox::apply`] kept between frames: no allocation once the sizes repeat.
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    resized: Vec<u8>,
+    resizer: Resizer,
 }
 
 /// One output coordinate's source index and fixed-point weights.
@@ -134,45 +170,70 @@ fn linear_taps(src_len: usize, dst_len: usize) -> Vec<Tap> {
 
 /// `cv2.resize(src, (dst_w, dst_h), interpolation=cv2.INTER_LINEAR)` for packed RGB8.
 pub fn resize_linear_rgb8(src: &[u8], sw: usize, sh: usize, dst: &mut [u8], dw: usize, dh: usize) {
-    assert_eq!(src.len(), sw * sh * 3);
-    assert_eq!(dst.len(), dw * dh * 3);
-    if sw == dw * 2 && sh == dh * 2 {
-        return halve_area_rgb8(src, sw, dst, dw, dh);
-    }
-    let xt = linear_taps(sw, dw);
-    let yt = linear_taps(sh, dh);
-    // Horizontal pass of the two source rows each output row needs, cached by source row.
-    let mut rows: [(usize, Vec<i32>); 2] = [(usize::MAX, vec![0; dw * 3]), (usize::MAX, vec![0; dw * 3])];
-    let hpass = |y: usize, out: &mut Vec<i32>| {
-        let line = &src[y * sw * 3..(y + 1) * sw * 3];
-        for (x, t) in xt.iter().enumerate() {
-            let next = (t.index + 1).min(sw - 1);
-            for c in 0..3 {
-                out[x * 3 + c] = line[t.index * 3 + c] as i32 * t.w0 + line[next * 3 + c] as i32 * t.w1;
+    Resizer::default().resize(src, sw, sh, dst, dw, dh)
+}
+
+/// [`resize_linear_rgb8`] with its taps (per size) and row buffers kept between calls.
+#[derive(Clone, Debug, Default)]
+pub struct Resizer {
+    /// `(sw, sh, dw, dh)` the taps were made for.
+    sizes: (usize, usize, usize, usize),
+    xt: Vec<Tap>,
+    yt: Vec<Tap>,
+    /// The horizontal pass of two source rows, with the row each holds.
+    rows: [(usize, Vec<i32>); 2],
+}
+
+impl Resizer {
+    /// Resizes `src` (`sw` x `sh`) into `dst` (`dw` x `dh`), as [`resize_linear_rgb8`].
+    pub fn resize(&mut self, src: &[u8], sw: usize, sh: usize, dst: &mut [u8], dw: usize, dh: usize) {
+        assert_eq!(src.len(), sw * sh * 3);
+        assert_eq!(dst.len(), dw * dh * 3);
+        if sw == dw * 2 && sh == dh * 2 {
+            return halve_area_rgb8(src, sw, dst, dw, dh);
+        }
+        if self.sizes != (sw, sh, dw, dh) || self.xt.is_empty() {
+            self.sizes = (sw, sh, dw, dh);
+            self.xt = linear_taps(sw, dw);
+            self.yt = linear_taps(sh, dh);
+        }
+        let (xt, yt, rows) = (&self.xt, &self.yt, &mut self.rows);
+        for row in rows.iter_mut() {
+            row.0 = usize::MAX;
+            row.1.resize(dw * 3, 0);
+        }
+        // Horizontal pass of the two source rows each output row needs, cached by source row.
+        let hpass = |y: usize, out: &mut Vec<i32>| {
+            let line = &src[y * sw * 3..(y + 1) * sw * 3];
+            for (x, t) in xt.iter().enumerate() {
+                let next = (t.index + 1).min(sw - 1);
+                for c in 0..3 {
+                    out[x * 3 + c] = line[t.index * 3 + c] as i32 * t.w0 + line[next * 3 + c] as i32 * t.w1;
+                }
             }
-        }
-    };
-    for (y, t) in yt.iter().enumerate() {
-        let y0 = t.index;
-        let y1 = (t.index + 1).min(sh - 1);
-        if rows[0].0 != y0 {
-            if rows[1].0 == y0 {
-                rows.swap(0, 1);
-            } else {
-                rows[0].0 = y0;
-                hpass(y0, &mut rows[0].1);
+        };
+        for (y, t) in yt.iter().enumerate() {
+            let y0 = t.index;
+            let y1 = (t.index + 1).min(sh - 1);
+            if rows[0].0 != y0 {
+                if rows[1].0 == y0 {
+                    rows.swap(0, 1);
+                } else {
+                    rows[0].0 = y0;
+                    hpass(y0, &mut rows[0].1);
+                }
             }
-        }
-        if rows[1].0 != y1 {
-            rows[1].0 = y1;
-            hpass(y1, &mut rows[1].1);
-        }
-        let (b0, b1) = (t.w0, t.w1);
-        let out = &mut dst[y * dw * 3..(y + 1) * dw * 3];
-        for (i, o) in out.iter_mut().enumerate() {
-            // OpenCV's vector path: ((s0 >> 4) * b0 >> 16) + ((s1 >> 4) * b1 >> 16), then (+2) >> 2.
-            let v = (((rows[0].1[i] >> 4) * b0) >> 16) + (((rows[1].1[i] >> 4) * b1) >> 16);
-            *o = ((v + 2) >> 2).clamp(0, 255) as u8;
+            if rows[1].0 != y1 {
+                rows[1].0 = y1;
+                hpass(y1, &mut rows[1].1);
+            }
+            let (b0, b1) = (t.w0, t.w1);
+            let out = &mut dst[y * dw * 3..(y + 1) * dw * 3];
+            for (i, o) in out.iter_mut().enumerate() {
+                // OpenCV's vector path: ((s0 >> 4) * b0 >> 16) + ((s1 >> 4) * b1 >> 16), then (+2) >> 2.
+                let v = (((rows[0].1[i] >> 4) * b0) >> 16) + (((rows[1].1[i] >> 4) * b1) >> 16);
+                *o = ((v + 2) >> 2).clamp(0, 255) as u8;
+            }
         }
     }
 }
@@ -211,6 +272,42 @@ mod tests {
         // 1280 x 720 into 640 x 640: gain 0.5, resized 640 x 360, 140 px top and bottom.
         let lb = Letterbox::new(1280, 720, 640, 640);
         assert_eq!((lb.resized_w, lb.resized_h, lb.pad_left, lb.pad_top), (640, 360, 0, 140));
+    }
+
+    #[test]
+    fn rect_letterbox_pads_to_the_next_stride_only() {
+        // 1280 x 720, bound 640 x 640: resized 640 x 360, padded to 384 (12 rows each side).
+        let lb = Letterbox::rect(1280, 720, 640, 640, 32);
+        assert_eq!((lb.dst_w, lb.dst_h, lb.resized_w, lb.resized_h), (640, 384, 640, 360));
+        assert_eq!((lb.pad_left, lb.pad_top), (0, 12));
+        assert_eq!(lb.tensor_len(), 3 * 640 * 384);
+        let (x, y) = lb.to_source(320.0, 12.0 + 180.0);
+        assert!((x - 640.0).abs() < 1e-3 && (y - 360.0).abs() < 1e-3);
+        // bus.jpg, 810 x 1080: resized 480 x 640, already a multiple of 32: no padding at all.
+        let lb = Letterbox::rect(810, 1080, 640, 640, 32);
+        assert_eq!((lb.dst_w, lb.dst_h, lb.pad_left, lb.pad_top), (480, 640, 0, 0));
+        // 1000 x 500: resized 640 x 320, a multiple of 32 too.
+        let lb = Letterbox::rect(1000, 500, 640, 640, 32);
+        assert_eq!((lb.dst_w, lb.dst_h), (640, 320));
+        // 640 x 481: padded by (640 - 481) mod 32 = 31 rows to 512: 15 above (round(15.5 - 0.1)), 16 below.
+        let lb = Letterbox::rect(640, 481, 640, 640, 32);
+        assert_eq!((lb.dst_w, lb.dst_h, lb.pad_top), (640, 512, 15));
+        // A bound that is not square: 1280 x 720 into 640 x 384 is that same rectangle.
+        assert_eq!(Letterbox::rect(1280, 720, 640, 384, 32), Letterbox::rect(1280, 720, 640, 640, 32));
+        // With a square bound a square image fills it; the plain letterbox is the same there.
+        assert_eq!(Letterbox::rect(1000, 1000, 640, 640, 32), Letterbox::new(1000, 1000, 640, 640));
+    }
+
+    #[test]
+    fn a_reused_resizer_gives_what_a_fresh_one_gives() {
+        let src: Vec<u8> = (0..37 * 23 * 3).map(|i| (i * 7 % 251) as u8).collect();
+        let mut reused = Resizer::default();
+        for (dw, dh) in [(20, 11), (50, 30), (20, 11), (37, 23)] {
+            let (mut a, mut b) = (vec![0u8; dw * dh * 3], vec![0u8; dw * dh * 3]);
+            reused.resize(&src, 37, 23, &mut a, dw, dh);
+            resize_linear_rgb8(&src, 37, 23, &mut b, dw, dh);
+            assert_eq!(a, b, "{dw}x{dh}");
+        }
     }
 
     #[test]
@@ -257,7 +354,7 @@ mod tests {
         let lb = Letterbox::new(2, 1, 4, 4);
         assert_eq!((lb.resized_w, lb.resized_h, lb.pad_top), (4, 2, 1));
         let mut tensor = vec![0f32; 3 * 16];
-        lb.apply(&rgb, &mut tensor, &mut Vec::new());
+        lb.apply(&rgb, &mut tensor, &mut Scratch::default());
         let pad = 114.0 / 255.0;
         assert_eq!(tensor[0], pad); // red plane, top row
         assert_eq!(tensor[4], 1.0); // red plane, row 1, leftmost: pure red

@@ -11,6 +11,7 @@
 //! Each stage is a pure function or a small struct with `update`; none knows about files,
 //! ROS or the terminal ([`pipeline`] ties them together for one frame).
 
+pub mod ahead;
 pub mod annotate;
 pub mod camera;
 pub mod decode;

@@ -2,6 +2,12 @@
 //! with the execution provider chosen by the settings (TensorRT, CUDA, CPU) and checked at
 //! load: input `[1, 3, H, W]` (static, or dynamic with the configured size), output
 //! `[1, 56, N]` with N matching the input size. [`Detector`] adds preprocessing and decoding.
+//!
+//! The input a frame gets is its [`InputShape`]: a static model's fixed size, or for a dynamic
+//! model (by default) the smallest stride-32 rectangle holding the image scaled into
+//! `detect.imgsz`, as Ultralytics' `predict` does. [`Preprocessor`] fills the input tensor and
+//! is its own value so that it can run on another thread than the network; the output is
+//! decoded straight from ONNX Runtime's buffer, never copied.
 
 use std::path::{Path, PathBuf};
 
@@ -13,7 +19,7 @@ use serde::Serialize;
 
 use super::decode::{DecodeParams, POSE_CHANNELS, decode};
 use super::keypoints::Person2D;
-use super::letterbox::Letterbox;
+use super::letterbox::{Letterbox, Scratch};
 use super::ortlib;
 use crate::config::{Provider, RuntimeSettings};
 use crate::error::{Error, Result};
@@ -51,7 +57,7 @@ pub fn anchors_for(w: u32, h: u32) -> usize {
 
 fn bad_model(path: &Path, reason: impl Into<String>) -> Error {
     Error::input(path, reason).with_hint(
-        "use an Ultralytics pose export, e.g. `yolo export model=yolo11n-pose.pt format=onnx`; the shipped one is models/yolo11n-pose.onnx",
+        "use an Ultralytics pose export, e.g. `yolo export model=yolo11n-pose.pt format=onnx`; the shipped ones are models/yolo11n-pose-dynamic.onnx and models/yolo11n-pose.onnx",
     )
 }
 
@@ -179,6 +185,10 @@ impl PoseModel {
         if settings.threads > 0 {
             builder = builder.with_intra_threads(settings.threads).map_err(|e| rt(e.into()))?;
         }
+        builder = builder
+            .with_intra_op_spinning(settings.spinning)
+            .and_then(|b| b.with_inter_op_spinning(settings.spinning))
+            .map_err(|e| rt(e.into()))?;
         let (mut builder, provider) = register_provider(builder, settings)?;
         let session = builder
             .commit_from_file(path)
@@ -225,27 +235,92 @@ impl PoseModel {
         Ok(PoseModel { session, anchors: anchors_for(input_size[0], input_size[1]), info })
     }
 
-    /// Runs the network on one preprocessed CHW tensor and copies the raw output into `out`.
-    pub fn run(&mut self, tensor: &[f32], out: &mut Vec<f32>) -> Result<()> {
-        let [w, h] = self.info.input_size;
-        let rt = |e: ort::Error| Error::runtime(format!("inference with {}", self.info.path.display()), e.to_string());
+    /// Runs the network on one preprocessed CHW tensor of `size` (`[width, height]`) and hands
+    /// the raw output (`POSE_CHANNELS x anchors`, channel-major) and its anchor count to `f`,
+    /// straight from ONNX Runtime's output buffer.
+    pub fn run_with<R>(&mut self, tensor: &[f32], size: [u32; 2], f: impl FnOnce(&[f32], usize) -> R) -> Result<R> {
+        let [w, h] = size;
+        let what = || format!("inference with {}", self.info.path.display());
+        let anchors = anchors_for(w, h);
+        if tensor.len() != 3 * (w * h) as usize || (!self.info.dynamic && size != self.info.input_size) {
+            return Err(Error::runtime(
+                what(),
+                format!(
+                    "a {w}x{h} input ({} values) does not fit the model's input {:?}",
+                    tensor.len(),
+                    self.info.input_shape
+                ),
+            ));
+        }
+        let rt = |e: ort::Error| Error::runtime(what(), e.to_string());
         let input = TensorRef::from_array_view(([1usize, 3, h as usize, w as usize], tensor)).map_err(rt)?;
         let outputs = self.session.run(ort::inputs![input]).map_err(rt)?;
         let (shape, data) = outputs[0].try_extract_tensor::<f32>().map_err(rt)?;
-        if shape.len() != 3 || data.len() != POSE_CHANNELS * self.anchors {
-            return Err(Error::runtime(
-                format!("inference with {}", self.info.path.display()),
-                format!("unexpected output shape {shape:?}"),
-            ));
+        if shape.len() != 3 || data.len() != POSE_CHANNELS * anchors {
+            return Err(Error::runtime(what(), format!("unexpected output shape {shape:?} for a {w}x{h} input")));
         }
-        out.clear();
-        out.extend_from_slice(data);
-        Ok(())
+        Ok(f(data, anchors))
     }
 
-    /// Number of candidates the model outputs.
+    /// Number of candidates the model outputs for its configured input size.
     pub fn anchors(&self) -> usize {
         self.anchors
+    }
+}
+
+/// The input size a frame is given.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum InputShape {
+    /// Always `[width, height]` (a static model, or a dynamic one with `detect.rect = false`).
+    Fixed([u32; 2]),
+    /// The smallest `stride`-multiple rectangle holding the image scaled into `bound`.
+    Rect { bound: [u32; 2], stride: u32 },
+}
+
+impl InputShape {
+    /// The shape for a loaded model: a dynamic model with `rect` gets rectangles.
+    pub fn for_model(info: &ModelInfo, rect: bool) -> Self {
+        if info.dynamic && rect {
+            InputShape::Rect { bound: info.input_size, stride: 32 }
+        } else {
+            InputShape::Fixed(info.input_size)
+        }
+    }
+
+    /// How a `width` x `height` image maps into this input.
+    pub fn letterbox(&self, width: u32, height: u32) -> Letterbox {
+        match *self {
+            InputShape::Fixed([w, h]) => Letterbox::new(width, height, w, h),
+            InputShape::Rect { bound: [w, h], stride } => Letterbox::rect(width, height, w, h, stride),
+        }
+    }
+}
+
+/// A frame ready for the network: its CHW tensor and how it maps back to the image.
+#[derive(Clone, Debug, Default)]
+pub struct Prepared {
+    pub letterbox: Option<Letterbox>,
+    pub tensor: Vec<f32>,
+}
+
+/// Letterbox, resize and CHW conversion, with its buffers kept between frames.
+#[derive(Clone, Debug)]
+pub struct Preprocessor {
+    pub shape: InputShape,
+    scratch: Scratch,
+}
+
+impl Preprocessor {
+    pub fn new(shape: InputShape) -> Self {
+        Preprocessor { shape, scratch: Scratch::default() }
+    }
+
+    /// Fills `into` with `image`'s input tensor, reusing its buffer.
+    pub fn prepare_into(&mut self, image: &RgbImage, into: &mut Prepared) {
+        let lb = self.shape.letterbox(image.width(), image.height());
+        into.tensor.resize(lb.tensor_len(), 0.0);
+        lb.apply(image.as_raw(), &mut into.tensor, &mut self.scratch);
+        into.letterbox = Some(lb);
     }
 }
 
@@ -253,40 +328,66 @@ impl PoseModel {
 pub struct Detector {
     pub model: PoseModel,
     pub params: DecodeParams,
-    tensor: Vec<f32>,
-    scratch: Vec<u8>,
-    output: Vec<f32>,
+    preprocessor: Preprocessor,
+    prepared: Prepared,
 }
 
 impl Detector {
+    /// A detector with Ultralytics' `predict` input: rectangles for a dynamic model.
     pub fn new(model: PoseModel, params: DecodeParams) -> Self {
-        let [w, h] = model.info.input_size;
-        Detector { tensor: vec![0.0; 3 * (w * h) as usize], scratch: Vec::new(), output: Vec::new(), model, params }
+        let shape = InputShape::for_model(&model.info, true);
+        Self::with_shape(model, params, shape)
     }
 
-    /// Letterboxes `image` into the input tensor and returns the mapping.
+    /// A detector feeding the model `shape` (which must suit it: a static model takes only its size).
+    pub fn with_shape(model: PoseModel, params: DecodeParams, shape: InputShape) -> Self {
+        Detector { model, params, preprocessor: Preprocessor::new(shape), prepared: Prepared::default() }
+    }
+
+    /// A preprocessor like this detector's, e.g. to prepare frames on another thread.
+    pub fn preprocessor(&self) -> Preprocessor {
+        Preprocessor::new(self.preprocessor.shape)
+    }
+
+    /// Letterboxes `image` into the detector's own input tensor and returns the mapping.
     pub fn preprocess(&mut self, image: &RgbImage) -> Letterbox {
-        let [w, h] = self.model.info.input_size;
-        let lb = Letterbox::new(image.width(), image.height(), w, h);
-        lb.apply(image.as_raw(), &mut self.tensor, &mut self.scratch);
-        lb
+        self.preprocessor.prepare_into(image, &mut self.prepared);
+        self.prepared.letterbox.expect("just prepared")
     }
 
-    /// Runs the network on the tensor last filled by [`Detector::preprocess`].
+    /// Runs the bare network on the tensor last filled by [`Detector::preprocess`], output unread.
     pub fn infer(&mut self) -> Result<()> {
-        self.model.run(&self.tensor, &mut self.output)
+        let Some(lb) = self.prepared.letterbox else {
+            return Err(Error::runtime("inference", "no frame was preprocessed"));
+        };
+        self.model.run_with(&self.prepared.tensor, [lb.dst_w, lb.dst_h], |_, _| ())
     }
 
-    /// Decodes the last output.
-    pub fn postprocess(&self, lb: &Letterbox) -> Vec<Person2D> {
-        decode(&self.output, self.model.anchors(), lb, &self.params)
+    /// The network and decoding of a prepared frame, decoded straight from the output buffer.
+    pub fn detect_prepared(&mut self, prepared: &Prepared) -> Result<Vec<Person2D>> {
+        let Some(lb) = prepared.letterbox else {
+            return Err(Error::runtime("inference", "the frame was not preprocessed"));
+        };
+        let params = self.params;
+        self.model.run_with(&prepared.tensor, [lb.dst_w, lb.dst_h], |out, anchors| decode(out, anchors, &lb, &params))
+    }
+
+    /// The raw output of the tensor last filled by [`Detector::preprocess`], copied (for tests
+    /// and the benchmark of the decoder).
+    pub fn raw_output(&mut self) -> Result<Vec<f32>> {
+        let Some(lb) = self.prepared.letterbox else {
+            return Err(Error::runtime("inference", "no frame was preprocessed"));
+        };
+        self.model.run_with(&self.prepared.tensor, [lb.dst_w, lb.dst_h], |out, _| out.to_vec())
     }
 
     /// The whole detection of one image.
     pub fn detect(&mut self, image: &RgbImage) -> Result<Vec<Person2D>> {
-        let lb = self.preprocess(image);
-        self.infer()?;
-        Ok(self.postprocess(&lb))
+        let mut prepared = std::mem::take(&mut self.prepared);
+        self.preprocessor.prepare_into(image, &mut prepared);
+        let result = self.detect_prepared(&prepared);
+        self.prepared = prepared;
+        result
     }
 }
 
@@ -298,6 +399,27 @@ mod tests {
     fn anchor_counts() {
         assert_eq!(anchors_for(640, 640), 8400);
         assert_eq!(anchors_for(640, 480), 6300);
+        assert_eq!(anchors_for(640, 384), 5040);
+    }
+
+    #[test]
+    fn input_shapes_and_the_reused_tensor() {
+        let fixed = InputShape::Fixed([640, 640]);
+        let rect = InputShape::Rect { bound: [640, 640], stride: 32 };
+        assert_eq!((fixed.letterbox(1280, 720).dst_w, fixed.letterbox(1280, 720).dst_h), (640, 640));
+        assert_eq!((rect.letterbox(1280, 720).dst_w, rect.letterbox(1280, 720).dst_h), (640, 384));
+        let mut pre = Preprocessor::new(rect);
+        let mut prepared = Prepared::default();
+        let frame = RgbImage::from_pixel(1280, 720, image::Rgb([255, 0, 0]));
+        pre.prepare_into(&frame, &mut prepared);
+        assert_eq!(prepared.tensor.len(), 3 * 640 * 384);
+        let buffer = prepared.tensor.as_ptr();
+        pre.prepare_into(&RgbImage::from_pixel(1280, 720, image::Rgb([0, 0, 255])), &mut prepared);
+        assert_eq!(prepared.tensor.as_ptr(), buffer, "the same buffer is filled again");
+        // Blue plane, a pixel inside the image (row 12 is the first image row).
+        assert_eq!(prepared.tensor[2 * 640 * 384 + 12 * 640], 1.0);
+        assert_eq!(prepared.tensor[12 * 640], 0.0);
+        assert_eq!(prepared.tensor[0], 114.0 / 255.0);
     }
 
     #[test]

@@ -38,15 +38,15 @@ fn compare(ours: &Value, theirs: &Value) -> (f64, f64, f64) {
 }
 
 fn detect_json(model_path: &std::path::Path) -> Vec<Value> {
+    detect_json_with(model_path, &[])
+}
+
+fn detect_json_with(model_path: &std::path::Path, extra: &[&str]) -> Vec<Value> {
     let (bus, zidane) = (data("images/bus.jpg"), data("images/zidane.jpg"));
-    let out = run(&[
-        "detect",
-        "--json",
-        "--model",
-        model_path.to_str().unwrap(),
-        bus.to_str().unwrap(),
-        zidane.to_str().unwrap(),
-    ]);
+    let mut args = vec!["detect", "--json", "--model", model_path.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    args.extend([bus.to_str().unwrap(), zidane.to_str().unwrap()]);
+    let out = run(&args);
     assert_eq!(code(&out), 0, "{}", stderr(&out));
     json_lines(&out)
 }
@@ -81,8 +81,14 @@ fn agrees_with_the_ultralytics_reference_on_both_photos() {
 
 #[test]
 fn the_dynamic_export_gives_the_same_people() {
+    // Fed the whole 640x640 (`detect.rect = false`; by default it gets rectangles, see sequence.rs).
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("square.toml");
+    std::fs::write(&cfg, "[detect]\nrect = false\n").unwrap();
     let stat = detect_json(&model());
-    let dynamic = detect_json(&root().join("models/yolo11n-pose-dynamic.onnx"));
+    let dynamic =
+        detect_json_with(&root().join("models/yolo11n-pose-dynamic.onnx"), &["--config", cfg.to_str().unwrap()]);
+    assert_eq!(stat.len(), dynamic.len());
     for (a, b) in stat.iter().zip(&dynamic) {
         let (dbox, dkp, dscore) = compare(a, b);
         assert!(dbox < 0.05 && dkp < 0.05 && dscore < 1e-3, "{dbox} {dkp} {dscore}");

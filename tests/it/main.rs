@@ -18,6 +18,7 @@ mod remote;
 mod ros;
 mod ros_scene;
 mod rosenv;
+mod sequence;
 mod sshd;
 mod synthetic;
 mod synthetic_accuracy;
