@@ -199,7 +199,7 @@ fn ultralytics(root: &Path, python: &Path, model: &Path, dir: &Path) -> Result<(
         .arg(root.join("benches/ultralytics_predict.py"))
         .arg(model)
         .arg(dir)
-        .arg(PASSES.to_string())
+        .arg("1")
         .output()
         .map_err(|e| format!("{} does not run: {e}", python.display()))?;
     if !out.status.success() {
@@ -250,31 +250,59 @@ fn main() {
             // The whole frame over the sequences. Other work on the machine comes and goes, so
             // each pass is paired with the bare network measured just before it.
             let files = frame_files(root);
-            let mut fps = std::collections::BTreeMap::new();
-            let (mut bare_rect, mut bare_square) = (Vec::new(), Vec::new());
             for (kind, _, paths) in &files {
-                for (input, det, bare) in
-                    [("rect 640x384", &mut rect, &mut bare_rect), ("square 640x640", &mut square, &mut bare_square)]
-                {
-                    for (mode, ahead) in [("one thread", 0), ("pipelined", pepper_kit::cli::sequence::AHEAD)] {
-                        sequence_pass(det, paths, ahead); // warm up (file cache, buffers)
-                        let (mut rates, mut ratios, mut bares) = (Vec::new(), Vec::new(), Vec::new());
-                        let mut people = 0;
-                        for _ in 0..PASSES {
+                results.push(time(&format!("read + decode a 1280x720 {kind} file"), 40, || {
+                    black_box(image::open(&paths[1]).unwrap().into_rgb8());
+                }));
+            }
+            let python = std::env::var_os("PEPPER_KIT_ULTRALYTICS_PYTHON")
+                .map(PathBuf::from)
+                .unwrap_or_else(|| root.join("target/bench-venv/bin/python"));
+            let (mut bare_rect, mut bare_square) = (Vec::new(), Vec::new());
+            // Per configuration: fps, bare session.run (ms) and their product, one per pass.
+            type Passes = (Vec<f64>, Vec<f64>, Vec<f64>, usize);
+            let mut passes: std::collections::BTreeMap<(&str, &str, &str), Passes> = Default::default();
+            let mut ultra: std::collections::BTreeMap<&str, (Vec<f64>, u64, String)> = Default::default();
+            let mut ultra_error = None;
+            for (_, _, paths) in &files {
+                for det in [&mut rect, &mut square] {
+                    sequence_pass(det, paths, pepper_kit::cli::sequence::AHEAD); // warm up
+                }
+            }
+            // Round robin: every configuration once per round, so that they all see the same
+            // load (the machine is shared); each pass paired with the bare network just before.
+            for _ in 0..PASSES {
+                for (kind, dir, paths) in &files {
+                    for (input, det, bare) in
+                        [("rect 640x384", &mut rect, &mut bare_rect), ("square 640x640", &mut square, &mut bare_square)]
+                    {
+                        for (mode, ahead) in [("one thread", 0), ("pipelined", pepper_kit::cli::sequence::AHEAD)] {
                             let runs = bare_runs(det, &image, 8);
                             let ms = median(&runs);
                             bare.extend(runs);
                             let (s, n) = sequence_pass(det, paths, ahead);
                             let rate = paths.len() as f64 / s;
-                            rates.push(rate);
-                            ratios.push(rate * ms / 1000.0);
-                            bares.push(ms);
-                            people = n;
+                            let e = passes.entry((*kind, input, mode)).or_default();
+                            e.0.push(rate);
+                            e.1.push(ms);
+                            e.2.push(rate * ms / 1000.0);
+                            e.3 = n;
                         }
-                        fps.insert((*kind, input, mode), (median(&rates), median(&bares), median(&ratios), people));
+                    }
+                    if python.is_file() && ultra_error.is_none() {
+                        match ultralytics(root, &python, &static_path, dir) {
+                            Ok((u, people, version)) => {
+                                let e = ultra.entry(*kind).or_default();
+                                e.0.push(u);
+                                (e.1, e.2) = (people, version);
+                            }
+                            Err(e) => ultra_error = Some(e),
+                        }
                     }
                 }
             }
+            let fps: std::collections::BTreeMap<_, _> =
+                passes.iter().map(|(k, v)| (*k, (median(&v.0), median(&v.1), median(&v.2), v.3))).collect();
             for (input, v) in [("rect 640x384", &bare_rect), ("square 640x640", &bare_square)] {
                 let name = format!("network alone (bare session.run), {input}, CPU");
                 results.push(Timing { name, median_ms: median(v), p90_ms: percentile(v, 0.9), runs: v.len() });
@@ -325,29 +353,23 @@ fn main() {
             };
             notes.push(format!("\nSpeed gain of rect over square (pipelined): {}; {}.", gain("JPEG"), gain("PNG")));
 
-            // Ultralytics' own predict on the static model, same sequences.
-            let python = std::env::var_os("PEPPER_KIT_ULTRALYTICS_PYTHON")
-                .map(PathBuf::from)
-                .unwrap_or_else(|| root.join("target/bench-venv/bin/python"));
-            if python.is_file() {
-                for (kind, dir, _) in &files {
-                    match ultralytics(root, &python, &static_path, dir) {
-                        Ok((u, people, version)) => {
-                            let ours = fps[&(*kind, "rect 640x384", "pipelined")].0;
-                            let ours_square = fps[&(*kind, "square 640x640", "pipelined")].0;
-                            sequence_table.push(format!(
-                                "| {kind} | Ultralytics {version} predict, square 640x640 | stream | {u:.2} | | | | {people} |"
-                            ));
-                            notes.push(format!(
-                                "pepper-kit against Ultralytics predict, {kind}: x{:.2} (default, rect), x{:.2} (square, same model).",
-                                ours / u,
-                                ours_square / u
-                            ));
-                        }
-                        Err(e) => notes.push(format!("Ultralytics predict, {kind}: not measured: {e}")),
-                    }
-                }
-            } else {
+            // Ultralytics' own predict on the static model, same sequences, same rounds.
+            for (kind, (u, people, version)) in &ultra {
+                let u = median(u);
+                let ours = fps[&(*kind, "rect 640x384", "pipelined")].0;
+                let ours_square = fps[&(*kind, "square 640x640", "pipelined")].0;
+                sequence_table.push(format!(
+                    "| {kind} | Ultralytics {version} predict, square 640x640 | stream | {u:.2} | | | | {people} |"
+                ));
+                notes.push(format!(
+                    "pepper-kit against Ultralytics predict, {kind}: x{:.2} (default, rect), x{:.2} (square, same model).",
+                    ours / u,
+                    ours_square / u
+                ));
+            }
+            if let Some(e) = ultra_error {
+                notes.push(format!("Ultralytics predict: not measured: {e}"));
+            } else if !python.is_file() {
                 notes.push(format!(
                     "Ultralytics predict: not measured: no Python with ultralytics at {} (set PEPPER_KIT_ULTRALYTICS_PYTHON; docs/performance.md says how to make one).",
                     python.display()

@@ -18,7 +18,7 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage> {
     let orientation = decoder.orientation().unwrap_or(image::metadata::Orientation::NoTransforms);
     let mut img = image::DynamicImage::from_decoder(decoder).map_err(bad)?;
     img.apply_orientation(orientation);
-    Ok(img.to_rgb8())
+    Ok(img.into_rgb8()) // no copy when the file is RGB8 already
 }
 
 /// Where an annotated copy of `input` goes in `dir`; refuses to overwrite the input itself.

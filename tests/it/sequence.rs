@@ -36,8 +36,10 @@ fn detect_keeps_the_order_and_names_a_bad_file_in_the_middle() {
     assert!(stderr(&out).contains("04-broken.jpg"), "{}", stderr(&out));
     assert!(!stderr(&out).contains("panicked"), "{}", stderr(&out));
     let lines = json_lines(&out);
-    // One line per image in the order given (the broken one as an error line), then nothing else.
-    assert_eq!(lines.len(), order.len(), "{lines:?}");
+    // One line per image in the order given (the broken one as an error line), then the summary.
+    assert_eq!(lines.len(), order.len() + 1, "{lines:?}");
+    let summary = lines.last().unwrap();
+    assert!(summary["error"].as_str().unwrap().contains("1 of 9 images could not be processed"), "{summary}");
     for ((line, kind), path) in lines.iter().zip(order).zip(&paths) {
         if kind == "broken" {
             assert_eq!(line["exit_code"], 2, "{line}");
