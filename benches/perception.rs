@@ -94,7 +94,7 @@ fn percentile(v: &[f64], q: f64) -> f64 {
 /// Frame `i` of the sequence, 1280x720: zidane.jpg shifted (even frames), or a window of
 /// bus.jpg scaled up (odd frames), each a little different from the last.
 fn make_frame(i: usize, zidane: &RgbImage, bus: &RgbImage) -> RgbImage {
-    if i % 2 == 0 {
+    if i.is_multiple_of(2) {
         let (dx, dy) = ((i * 37 % 161) as i64 - 80, (i * 23 % 61) as i64 - 30);
         RgbImage::from_fn(1280, 720, |x, y| {
             let sx = (x as i64 + dx).clamp(0, zidane.width() as i64 - 1) as u32;

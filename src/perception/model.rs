@@ -185,10 +185,8 @@ impl PoseModel {
         if settings.threads > 0 {
             builder = builder.with_intra_threads(settings.threads).map_err(|e| rt(e.into()))?;
         }
-        builder = builder
-            .with_intra_op_spinning(settings.spinning)
-            .and_then(|b| b.with_inter_op_spinning(settings.spinning))
-            .map_err(|e| rt(e.into()))?;
+        builder = builder.with_intra_op_spinning(settings.spinning).map_err(|e| rt(e.into()))?;
+        builder = builder.with_inter_op_spinning(settings.spinning).map_err(|e| rt(e.into()))?;
         let (mut builder, provider) = register_provider(builder, settings)?;
         let session = builder
             .commit_from_file(path)
