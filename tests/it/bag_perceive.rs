@@ -283,3 +283,45 @@ fn perceive_bag_refuses_bad_bags_clearly() {
     std::fs::write(p("text.bag"), "this is not a bag\n").unwrap();
     expect_error(&perceive(&p("text.bag"), &[]), "not a bag", &["text.bag"]);
 }
+
+/// A camera pitched down 15 degrees, its D435i accelerometer recorded in the bag: people come
+/// out in the level frame, each keypoint the camera_link one turned by the pitch (computed here
+/// from the definition: camera_link's forward is (cos p, 0, sin p) in the level frame).
+#[test]
+fn a_recorded_accelerometer_levels_the_output_frame() {
+    let _one = serial();
+    let scene = scene_dir(PLANE);
+    let dir = tempfile::tempdir().unwrap();
+    let pitch = -15f64.to_radians();
+    // What the accelerometer reads at rest in the optical frame: the reaction to gravity, up.
+    let accel = format!("0,{},{}", -9.81 * pitch.cos(), 9.81 * pitch.sin());
+    let (plain, tilted) = (dir.path().join("plain.bag"), dir.path().join("tilted.bag"));
+    write_bag(scene.path(), &plain, &[]);
+    let topics = write_bag(scene.path(), &tilted, &["--accel", &accel]);
+    assert_eq!(topics["topics"]["/camera/accel/sample"], 60, "{topics}");
+    let (a, _) = frames_and_summary(&perceive(&plain, &[]));
+    let (b, summary) = frames_and_summary(&perceive(&tilted, &[]));
+    assert_eq!(b.len(), a.len(), "{summary}");
+    let (la, lb) = (a.last().unwrap(), b.last().unwrap());
+    assert_eq!(la["frame_id"], "camera_link");
+    assert_eq!(lb["frame_id"], "camera_level");
+    let (pa, pb) = (la["people"].as_array().unwrap(), lb["people"].as_array().unwrap());
+    assert_eq!(pa.len(), pb.len());
+    let mut compared = 0;
+    for (p, q) in pa.iter().zip(pb) {
+        for name in ["nose", "left_shoulder", "right_shoulder"] {
+            let (k, l) = (&p["keypoints_3d"][name], &q["keypoints_3d"][name]);
+            if k.is_null() || l.is_null() {
+                continue;
+            }
+            let [x, y, z] = xyz(k);
+            let want = [x * pitch.cos() - z * pitch.sin(), y, x * pitch.sin() + z * pitch.cos()];
+            let got = xyz(l);
+            for i in 0..3 {
+                assert!((got[i] - want[i]).abs() < 2e-3, "{name}: {got:?} vs {want:?}");
+            }
+            compared += 1;
+        }
+    }
+    assert!(compared >= 4, "only {compared} keypoints compared");
+}

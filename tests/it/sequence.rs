@@ -127,7 +127,8 @@ fn the_default_rect_input_agrees_with_the_square_input_on_both_photos() {
             let mut distances = Vec::new();
             for k in 0..17 {
                 let (a, b) = (&p["keypoints"][k], &q["keypoints"][k]);
-                if f(&a[2]) >= 0.5 && f(&b[2]) >= 0.5 {
+                // Outside the image (null) in either: not placed, nothing to compare.
+                if !a.is_null() && !b.is_null() && f(&a[2]) >= 0.5 && f(&b[2]) >= 0.5 {
                     let d = ((f(&a[0]) - f(&b[0])).powi(2) + (f(&a[1]) - f(&b[1])).powi(2)).sqrt();
                     assert!(d < 0.08 * height, "{photo}: keypoint {k} {d:.1} px apart, person {height:.0} px tall");
                     distances.push(d);

@@ -5,10 +5,12 @@ reading of `perceive --out-bag`'s bags with the generated message classes.
 
   scene_bag.py write DIR OUT.bag [--compression none|bz2|lz4] [--count N] [--rate HZ]
                      [--unaligned] [--depth-encoding 16UC1|32FC1] [--colour-encoding rgb8|yuv422]
-                     [--no-depth]
+                     [--no-depth] [--accel X,Y,Z]
       Per frame: colour (and depth, with the same header stamp, 1 ms later in bag time) and the
       colour camera_info; unaligned adds depth/camera_info per frame and the depth-to-colour
-      extrinsics once, latched (as realsense2_camera does). Prints {"topics": {topic: count}}.
+      extrinsics once, latched (as realsense2_camera does); --accel adds sensor_msgs/Imu
+      messages with that linear acceleration on /camera/accel/sample, five per frame (the
+      D435i's accelerometer). Prints {"topics": {topic: count}}.
   scene_bag.py read BAG
       Prints one JSON object: "connections" {topic: {type, md5sum, latching, callerid}},
       "counts" {topic: n}, "fov" (the /humans/fov messages deserialized with the generated
@@ -67,6 +69,15 @@ def write(a):
             if not a.no_depth:
                 d = image_msg(depth["width"], depth["height"], a.depth_encoding, depth_bytes, depth_frame)
                 put(bag, depth_topic, stamped(d, stamp), stamp + rospy.Duration(0, 1000000))
+            if a.accel:
+                from sensor_msgs.msg import Imu
+                x, y, z = (float(v) for v in a.accel.split(","))
+                for k in range(5):
+                    m = Imu()
+                    m.header.frame_id = "camera_accel_optical_frame"
+                    m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = x, y, z
+                    t = stamp - rospy.Duration.from_sec(k * 0.01)
+                    put(bag, p + "/accel/sample", stamped(m, t), t)
     return {"topics": counts}
 
 
@@ -125,6 +136,7 @@ def main():
         ("--depth-encoding", {"default": "16UC1", "choices": ["16UC1", "32FC1"]}),
         ("--colour-encoding", {"default": "rgb8", "choices": ["rgb8", "bgr8", "yuv422"]}),
         ("--no-depth", {"action": "store_true"}),
+        ("--accel", {"default": None}),
     ]:
         w.add_argument(flag, **options)
     r = sub.add_parser("read")
