@@ -9,6 +9,18 @@
 use std::ops::ControlFlow;
 use std::sync::mpsc;
 
+/// Makes the calling thread yield to the others (nice 10): the network uses every core, and
+/// the work ahead should fill its idle moments, not take cores from it. Best effort.
+fn lower_this_threads_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: gettid and setpriority take and return plain integers; on Linux a thread ID
+    // names one thread for setpriority, and failure (no permission) only leaves the priority.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+    }
+}
+
 /// Runs `produce` on each item on a worker thread, at most `depth` items ahead, and `consume`
 /// on each result on this thread, in the items' order. `consume` returning `Break(v)` stops
 /// both (the worker finishes the item in hand) and `run_ahead` returns `Some(v)`; `None` when
@@ -33,6 +45,7 @@ where
     std::thread::scope(|scope| {
         let (tx, rx) = mpsc::sync_channel::<T>(depth);
         scope.spawn(move || {
+            lower_this_threads_priority();
             for item in items {
                 if tx.send(produce(item)).is_err() {
                     break; // the consumer stopped

@@ -235,6 +235,8 @@ struct Cues<'a> {
     depth: [Option<f32>; 17],
     /// Depth noise at the person, metres.
     depth_sigma: f32,
+    /// Per keypoint: the densities of its score if visible and if hidden.
+    densities: [(f32, f32); 17],
     /// The torso's midline across the line of sight (mean of the shoulders and hips placed).
     midline: Option<(f32, f32)>,
 }
@@ -247,18 +249,25 @@ fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + (-x).exp())
 }
 
-/// Log-likelihood of a keypoint's score given how squarely its surface faces the camera:
-/// scores of visible keypoints follow a density rising as `exp(4 s)` on [0, 1]; those of
-/// hidden ones its mirror image three times in four, and anything otherwise (networks score
-/// hidden face points 0.5-0.7 in profile), so a middling score is weak evidence either way.
-fn visibility_ll(score: f32, facing_cos: f32, visible_above: f32) -> f32 {
+/// The densities of a keypoint's score if it is visible and if it is hidden: visible
+/// keypoints' scores follow a density rising as `exp(4 s)` on [0, 1]; hidden ones' its mirror
+/// image three times in four, and anything otherwise (networks score hidden face points
+/// 0.5-0.7 in profile), so a middling score is weak evidence either way.
+fn score_densities(score: f32) -> (f32, f32) {
     const SHARPNESS: f32 = 4.0;
     const CONFIDENT_HIDDEN: f32 = 0.25;
-    let p = sigmoid((facing_cos - visible_above) / 0.12);
     let s = score.clamp(0.0, 1.0);
     let norm = SHARPNESS / (SHARPNESS.exp() - 1.0);
     let visible = norm * (SHARPNESS * s).exp();
     let hidden = (1.0 - CONFIDENT_HIDDEN) * norm * (SHARPNESS * (1.0 - s)).exp() + CONFIDENT_HIDDEN;
+    (visible, hidden)
+}
+
+/// Log-likelihood of a keypoint's score (its [`score_densities`]) given how squarely its
+/// surface faces the camera (the cosine with the direction to it) and the cosine above which
+/// such a surface is seen.
+fn visibility_ll((visible, hidden): (f32, f32), facing_cos: f32, visible_above: f32) -> f32 {
+    let p = sigmoid((facing_cos - visible_above) / 0.12);
     (p * visible + (1.0 - p) * hidden).ln()
 }
 
@@ -313,6 +322,7 @@ impl<'a> Cues<'a> {
             lateral,
             depth,
             depth_sigma: depth_noise_per_m2 * z * z + 0.005,
+            densities: std::array::from_fn(|i| score_densities(p.detection.keypoints[i][2])),
             midline,
         })
     }
@@ -344,8 +354,8 @@ impl<'a> Cues<'a> {
                 }
             }
             // The left side faces the camera when l points back along the line of sight.
-            ll += visibility_ll(self.score(a), -l_along, BODY_VISIBLE_COS);
-            ll += visibility_ll(self.score(b), l_along, BODY_VISIBLE_COS);
+            ll += visibility_ll(self.densities[a as usize], -l_along, BODY_VISIBLE_COS);
+            ll += visibility_ll(self.densities[b as usize], l_along, BODY_VISIBLE_COS);
         }
         ll
     }
@@ -367,7 +377,7 @@ impl<'a> Cues<'a> {
                 swr2 += w * r * r;
             }
             let facing = (f * vf + l * vs).dot(&-self.along);
-            ll += visibility_ll(self.score(label), facing, above);
+            ll += visibility_ll(self.densities[label as usize], facing, above);
         }
         // The head's centre across the line of sight: fitted, held near the torso's midline.
         if let Some((m, s)) = self.midline {
