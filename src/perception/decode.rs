@@ -37,15 +37,21 @@ struct Candidate {
     bbox: [f32; 4],
 }
 
-fn area(b: &[f32; 4]) -> f32 {
+/// Area of the intersection of two `[x1, y1, x2, y2]` boxes.
+pub fn intersection(a: &[f32; 4], b: &[f32; 4]) -> f32 {
+    let w = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let h = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    w * h
+}
+
+/// Area of a `[x1, y1, x2, y2]` box.
+pub fn area(b: &[f32; 4]) -> f32 {
     (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0)
 }
 
 /// Intersection over union of two `[x1, y1, x2, y2]` boxes.
 pub fn iou(a: &[f32; 4], b: &[f32; 4]) -> f32 {
-    let w = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
-    let h = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
-    let inter = w * h;
+    let inter = intersection(a, b);
     let union = area(a) + area(b) - inter;
     if union <= 0.0 { 0.0 } else { inter / union }
 }

@@ -62,7 +62,9 @@ impl DepthImage {
     }
 
     /// The minimum depth in `[min, max]` metres among the pixels whose centres lie within
-    /// `radius` pixels of `(u, v)` (pixel-centre coordinates: `(0, 0)` is the top-left centre).
+    /// `radius` pixels of `(u, v)` (pixel-centre coordinates: `(0, 0)` is the top-left centre):
+    /// the paper's estimate, kept for the tests that show its bias.
+    #[cfg(test)]
     pub fn min_in_circle(&self, u: f32, v: f32, radius: f32, min: f32, max: f32) -> Option<f32> {
         let mut best: Option<f32> = None;
         self.for_each_in_circle(u, v, radius, min, max, |d| best = Some(best.map_or(d, |b: f32| b.min(d))));

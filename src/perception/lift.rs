@@ -35,8 +35,8 @@ pub struct LiftParams {
     /// The depth camera's noise: sigma = `depth_noise_per_m2` x z^2 metres (the D435 at
     /// 1280x720: 0.0025, from Intel's formula z^2 x subpixel / (focal x baseline)).
     pub depth_noise_per_m2: f32,
-    /// The camera sees the body's surface while the joints lie inside it: a person's position
-    /// is moved this far away from the camera (horizontally) to stand for the body's centre.
+    /// The camera sees the body's surface while the joints lie inside it: a seen joint is
+    /// taken this far behind the surface its pixel shows (horizontally, away from the camera).
     pub surface_to_centre_m: f32,
 }
 

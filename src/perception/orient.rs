@@ -52,8 +52,6 @@ pub struct OrientParams {
     pub width_spread: f32,
     /// Neck-to-pelvis height assumed when no hip is seen, metres.
     pub assumed_torso_length_m: f32,
-    /// A seen joint lies this far behind the surface its pixel shows, metres.
-    pub surface_to_joint_m: f32,
     /// How far people turn the head from the torso: sigma of the coupling, degrees.
     pub head_turn_sigma_deg: f32,
     /// Prior probability that the network swapped left and right.
@@ -73,7 +71,6 @@ impl Default for OrientParams {
             hip_width_m: 0.22,
             width_spread: 0.12,
             assumed_torso_length_m: 0.5,
-            surface_to_joint_m: 0.1,
             head_turn_sigma_deg: 45.0,
             swap_prior: 0.1,
             max_sigma_deg: 60.0,
@@ -109,9 +106,6 @@ impl OrientParams {
         }
         if self.shoulder_width_m > 1.0 || self.hip_width_m > 1.0 || self.assumed_torso_length_m > 1.5 {
             return Err("orient.shoulder_width_m, hip_width_m (at most 1 m) and assumed_torso_length_m (at most 1.5 m) are body sizes in metres".into());
-        }
-        if !(0.0..=0.5).contains(&self.surface_to_joint_m) {
-            return Err(format!("orient.surface_to_joint_m = {} must be in [0, 0.5]", self.surface_to_joint_m));
         }
         Ok(())
     }
@@ -154,11 +148,6 @@ pub struct Orientation {
 pub fn wrap_deg(a: f32) -> f32 {
     let w = (a + 180.0).rem_euclid(360.0) - 180.0;
     if w <= -180.0 { w + 360.0 } else { w }
-}
-
-/// Yaw of a horizontal direction in degrees, in (-180, 180].
-pub fn yaw_deg(dir: Vector2<f32>) -> f32 {
-    wrap_deg(dir.y.atan2(dir.x).to_degrees())
 }
 
 /// Rotation about z from `[1, 0, 0]` to the direction of `yaw_deg`, as `[w, x, y, z]`.
@@ -465,11 +454,11 @@ pub fn orient(p: &Person3D, params: &OrientParams, depth_noise_per_m2: f32) -> O
 }
 
 /// Where the person's pelvis is: the midpoint of the hip joints, each a seen hip's surface
-/// point moved `surface_to_joint_m` away from the camera. With one hip seen, the other side is
+/// point moved `surface_to_centre_m` (`lift.surface_to_centre_m`) away from the camera. With one hip seen, the other side is
 /// half a hip width across the torso (whose yaw the frame gives), so the position does not
 /// jump when a hip is hidden; with none, the neck found the same way, `assumed_torso_length_m`
 /// higher. Without any of those, the mean of the keypoints placed.
-pub fn pelvis(p: &Person3D, o: &Orientation, params: &OrientParams) -> Option<Vector3<f32>> {
+pub fn pelvis(p: &Person3D, o: &Orientation, params: &OrientParams, surface_to_centre_m: f32) -> Option<Vector3<f32>> {
     let left = o.torso.map(|e| {
         let l = left_of(unit(e.yaw_deg));
         Vector3::new(l.x, l.y, 0.0)
@@ -479,7 +468,7 @@ pub fn pelvis(p: &Person3D, o: &Orientation, params: &OrientParams) -> Option<Ve
         let joint = |k: Kp| {
             p.kp(k)
                 .filter(|_| p.score(k) >= params.seen_score)
-                .map(|q| (behind_surface(q, &p.camera, params.surface_to_joint_m), p.score(k)))
+                .map(|q| (behind_surface(q, &p.camera, surface_to_centre_m), p.score(k)))
         };
         match (joint(a), joint(b), left) {
             (Some((ja, sa)), Some((jb, sb)), Some(l)) => {
@@ -505,7 +494,7 @@ pub fn pelvis(p: &Person3D, o: &Orientation, params: &OrientParams) -> Option<Ve
             centre((Kp::LeftShoulder, Kp::RightShoulder), params.shoulder_width_m)
                 .map(|neck| neck - Vector3::z() * params.assumed_torso_length_m)
         })
-        .or_else(|| p.position().map(|q| behind_surface(q, &p.camera, params.surface_to_joint_m)))
+        .or_else(|| p.position().map(|q| behind_surface(q, &p.camera, surface_to_centre_m)))
 }
 
 #[cfg(test)]
@@ -648,18 +637,18 @@ mod tests {
         let params = OrientParams::default();
         let p = person(Vector2::new(3.0, 0.5), 130.0, 130.0);
         let o = orient(&p, &params, 0.0025);
-        let both = pelvis(&p, &o, &params).unwrap();
+        let both = pelvis(&p, &o, &params, 0.1).unwrap();
         let mut one = p.clone();
         one.detection.keypoints[Kp::RightHip as usize][2] = 0.1;
         one.keypoints[Kp::RightHip as usize] = None;
-        let single = pelvis(&one, &o, &params).unwrap();
+        let single = pelvis(&one, &o, &params, 0.1).unwrap();
         assert!((both - single).norm() < 0.04, "{both} vs {single}");
         // No hips at all: the neck, one torso length down, not the neck itself.
         for k in [Kp::LeftHip, Kp::RightHip] {
             one.detection.keypoints[k as usize][2] = 0.1;
             one.keypoints[k as usize] = None;
         }
-        let neck_based = pelvis(&one, &o, &params).unwrap();
+        let neck_based = pelvis(&one, &o, &params, 0.1).unwrap();
         assert!((neck_based.z - both.z).abs() < 0.05, "{neck_based} vs {both}");
     }
 
@@ -669,7 +658,6 @@ mod tests {
         assert_eq!(wrap_deg(180.0), 180.0);
         assert_eq!(wrap_deg(540.0), 180.0);
         assert!((wrap_deg(-190.0) - 170.0).abs() < 1e-4);
-        assert_eq!(yaw_deg(Vector2::new(-1.0, -0.0)), 180.0);
     }
 
     #[test]

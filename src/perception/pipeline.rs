@@ -9,10 +9,11 @@ use serde::Serialize;
 use serde::ser::SerializeMap;
 
 use super::camera::Intrinsics;
+use super::decode::{area, intersection};
 use super::depth::DepthImage;
 use super::fov::{FovParams, engaged_with_hysteresis, robot_in_fov, turned_away};
 use super::frames::OutputFrame;
-use super::keypoints::{KEYPOINT_NAMES, NUM_KEYPOINTS, Person2D};
+use super::keypoints::{KEYPOINT_NAMES, MISSING, NUM_KEYPOINTS, Person2D};
 use super::lift::{LiftParams, Person3D, lift};
 use super::orient::{Heading, OrientParams, orient, pelvis, yaw_quaternion};
 use super::register::DepthLookup;
@@ -114,11 +115,7 @@ pub struct Perceiver {
 pub fn drop_occluded_depths(people: &mut [Person3D], params: &OrientParams) {
     use super::keypoints::Kp;
     let torso = [Kp::LeftShoulder, Kp::RightShoulder, Kp::LeftHip, Kp::RightHip];
-    let overlaps = |a: &[f32; 4], b: &[f32; 4]| {
-        let w = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
-        let h = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
-        w * h > 0.1 * (a[2] - a[0]) * (a[3] - a[1])
-    };
+    let overlaps = |a: &[f32; 4], b: &[f32; 4]| intersection(a, b) > 0.1 * area(a);
     let boxes: Vec<[f32; 4]> = people.iter().map(|p| p.detection.bbox).collect();
     for (i, person) in people.iter_mut().enumerate() {
         let d = &person.detection;
@@ -211,7 +208,7 @@ impl Perceiver {
             .enumerate()
             .filter_map(|(i, person)| {
                 let o = orient(person, &p.orient, p.lift.depth_noise_per_m2);
-                let position = pelvis(person, &o, &p.orient)?;
+                let position = pelvis(person, &o, &p.orient, p.lift.surface_to_centre_m)?;
                 let z = person.depth_m.unwrap_or(2.0);
                 let position_sigma_m = p.track.position_sigma_m.hypot(p.lift.depth_noise_per_m2 * z * z);
                 let quality = person.keypoints.iter().flatten().count() as f32;
@@ -233,9 +230,9 @@ impl Perceiver {
                     let mut last = self.last_detection.get(&t.id).cloned().unwrap_or(Person2D {
                         bbox: [0.0; 4],
                         score: 0.0,
-                        keypoints: [[0.0; 3]; NUM_KEYPOINTS],
+                        keypoints: [MISSING; NUM_KEYPOINTS],
                     });
-                    last.keypoints = [[0.0; 3]; NUM_KEYPOINTS];
+                    last.keypoints = [MISSING; NUM_KEYPOINTS];
                     Person3D::unplaced(last)
                 }
             };

@@ -25,7 +25,7 @@ use pathfinding::prelude::{Matrix, kuhn_munkres_min};
 use serde::{Deserialize, Serialize};
 
 use super::kalman::{AngleFilter, PositionFilter};
-use super::orient::{Estimate, wrap_deg};
+use super::orient::Estimate;
 
 /// `[track]` settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -217,12 +217,6 @@ pub struct Tracker {
     tracks: Vec<Track>,
     next_id: u32,
     last_stamp: Option<f64>,
-}
-
-/// Angle between a yaw and the direction from `position` to `camera`, degrees in (-180, 180].
-pub fn view_angle_deg(yaw_deg: f32, position: &Vector3<f32>, camera: &Vector3<f32>) -> f32 {
-    let to_camera = (camera.y - position.y).atan2(camera.x - position.x).to_degrees();
-    wrap_deg(yaw_deg - to_camera)
 }
 
 /// What a reported track says this frame; gives the track its ID on first report.
@@ -495,6 +489,7 @@ impl Tracker {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::perception::orient::wrap_deg;
 
     fn obs(x: f32, y: f32) -> Observation {
         Observation {

@@ -147,12 +147,14 @@ impl FrameProcessor {
         self
     }
 
-    /// The output frame for this frame's accelerometer reading.
+    /// The output frame for this frame's accelerometer reading; a reading that is not at rest
+    /// (the head moving) keeps the frame in use, so the tracks are kept too.
     fn output_frame(&self, camera: &Camera) -> OutputFrame {
-        match (&self.level_by_accel, camera.accel) {
-            (Some(name), Some(a)) => OutputFrame::levelled(a, name).unwrap_or_else(|_| self.frame.clone()),
-            _ => self.frame.clone(),
-        }
+        let levelled = match (&self.level_by_accel, camera.accel) {
+            (Some(name), Some(a)) => OutputFrame::levelled(a, name).ok(),
+            _ => None,
+        };
+        levelled.or_else(|| self.perceiver.as_ref().map(|p| p.frame.clone())).unwrap_or_else(|| self.frame.clone())
     }
 
     /// The depth camera and extrinsics of unaligned depth, checked against the image.

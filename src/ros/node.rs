@@ -159,6 +159,12 @@ pub fn input_topics(ros: &RosSettings, n: &RosNames) -> InputTopics {
     }
 }
 
+/// The accelerometer topic that levels the output frame: `ros.accel_topic`, resolved, when it
+/// is set and nothing else places the camera (no extrinsics, no fixed `frame.accel_optical`).
+pub fn levelling_accel_topic(ros: &RosSettings, frame: &OutputFrame, n: &RosNames) -> Option<String> {
+    (!ros.accel_topic.is_empty() && frame.is_camera_link()).then(|| n.resolve(&ros.accel_topic))
+}
+
 /// The naoqi_driver's topic prefix among the master's topics: `/naoqi_driver` on recent
 /// drivers, `/pepper_robot` on older launch files; found by its front camera or its sonar.
 pub fn naoqi_prefix<'a>(topics: impl IntoIterator<Item = &'a str>) -> Option<String> {
@@ -577,9 +583,7 @@ async fn run_async(
         tasks.push(subscribe(&nh, &t.depth_info, 1, &shared, |s: &Shared, m| s.inbox().1.depth_info = Some(m)).await?);
         tasks.push(subscribe(&nh, &t.extrinsics, 1, &shared, |s: &Shared, m| s.inbox().1.extrinsics = Some(m)).await?);
     }
-    // Without extrinsics or a fixed reading, the accelerometer levels the output frame.
-    let accel = (!opts.ros.accel_topic.is_empty() && opts.frame.is_camera_link())
-        .then(|| opts.names.resolve(&opts.ros.accel_topic));
+    let accel = levelling_accel_topic(&opts.ros, &opts.frame, &opts.names);
     if let Some(accel) = &accel {
         tasks.push(
             subscribe(&nh, accel, 20, &shared, |s: &Shared, m: sensor_msgs::Imu| s.inbox().1.add_accel(&m)).await?,

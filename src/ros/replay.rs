@@ -29,7 +29,7 @@ use super::frame::{Camera, Detect, FrameProcessor, Processed, Refusal};
 use super::image::stamp_secs;
 use super::msgs::{realsense2_camera, sensor_msgs};
 use super::names::RosNames;
-use super::node::Topics;
+use super::node::{Topics, levelling_accel_topic};
 use super::publish::FrameMessages;
 use super::settings::{DepthMode, RosSettings};
 use super::sync::Pairer;
@@ -260,8 +260,7 @@ pub fn replay(
         detector,
     );
     // A recorded accelerometer levels the output frame when nothing else places the camera.
-    let accel = (!opts.ros.accel_topic.is_empty() && opts.frame.is_camera_link())
-        .then(|| names.resolve(&opts.ros.accel_topic))
+    let accel = levelling_accel_topic(&opts.ros, &opts.frame, &names)
         .filter(|t| bag.connections().iter().any(|c| &c.topic == t));
     if let Some(t) = &accel {
         frames = frames.level_by_accel(&opts.level_frame_id);
