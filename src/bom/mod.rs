@@ -5,6 +5,8 @@
 //! mesh volume at the filament's density (a solid part: an upper bound), and say which.
 //! The masses are summed per place on the robot (head, back) against the kit's limits.
 
+pub mod wiring;
+
 use std::collections::BTreeMap;
 
 use serde::Serialize;

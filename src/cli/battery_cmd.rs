@@ -196,10 +196,7 @@ fn measure_cmd(args: MeasureArgs, settings: &Settings, out: &Output) -> Result<(
                 .with_hint("name the file FILE.svg"));
         }
         let svg = crate::battery::plot::svg(&samples, &stats, &p).map_err(|e| Error::runtime("battery measure", e))?;
-        // Written whole, then renamed: an interrupted run leaves no half plot.
-        let tmp = path.with_extension("svg.part");
-        std::fs::write(&tmp, svg).map_err(|e| Error::io(&tmp, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+        super::output::write_text_atomic(path, &svg)?;
         out.record(&serde_json::json!({"event": "plot", "path": path}));
         out.text(format!("plot: {}", path.display()));
     }

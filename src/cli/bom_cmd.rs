@@ -13,7 +13,7 @@ use crate::error::{Error, Result};
 pub struct BomArgs {
     #[command(flatten)]
     pub kit: KitArgs,
-    /// Exit 1 when the total is over the budget or a place on the robot over its mass limit.
+    /// Exit 1 when the total is over the budget, a place on the robot over its mass limit, or a safety check of the battery circuit fails.
     #[arg(long)]
     pub check: bool,
     /// Budget in EUR [default: the kit's budget_eur, 800].
@@ -49,6 +49,7 @@ pub fn run(args: BomArgs, out: &Output) -> Result<()> {
     }
     if args.check {
         let mut failures = bom.mass.over();
+        failures.extend(super::kit_cmd::failed_power_checks(&kit));
         if !bom.within_budget {
             failures.insert(0, format!("the kit costs {:.2} EUR, over the {:.2} EUR budget", bom.total_eur, budget));
         }

@@ -1,6 +1,7 @@
 //! The kit description (`kit.toml`): every bought component with its size, mounting holes,
 //! mass, power, price, supplier and part number; the printer; the parameters of the printed
-//! parts; the battery and the DC-DC converter; the Jetson's power modes.
+//! parts; the battery, the DC-DC converter and the battery circuit ([`power`]); the Jetson's
+//! power modes.
 //!
 //! The default kit ([`DEFAULT_KIT_TOML`], the file `bom/kit.toml`) is compiled in, so every
 //! command works without a file; `--kit FILE`, else `./kit.toml`, replaces it. Every key is
@@ -8,6 +9,7 @@
 //! (`printer.nozzle_mm: ...`). Tables whose values are not all sourced in the project's
 //! hardware facts carry `estimate = true`.
 
+pub mod power;
 mod validate;
 
 use std::path::{Path, PathBuf};
@@ -15,6 +17,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+pub use power::Power;
 
 /// The default kit description, `bom/kit.toml`.
 pub const DEFAULT_KIT_TOML: &str = include_str!("../../bom/kit.toml");
@@ -158,6 +161,8 @@ pub struct DcDc {
     pub efficiency: f64,
     /// The lowest efficiency over the pack's voltage range and the load (0..1].
     pub efficiency_worst: f64,
+    /// The input range `[min, max]` it regulates over.
+    pub input_v: [f64; 2],
     pub output_v: f64,
     pub size_mm: [f64; 3],
 }
@@ -270,6 +275,7 @@ pub struct Kit {
     pub camera: Camera,
     pub battery: Battery,
     pub dcdc: DcDc,
+    pub power: Power,
     pub mount: MountParams,
     #[serde(rename = "box")]
     pub box_: BoxParams,
@@ -379,6 +385,7 @@ impl Kit {
             ("camera", self.camera.estimate),
             ("battery", self.battery.estimate),
             ("dcdc", self.dcdc.estimate),
+            ("power", self.power.estimate),
             ("mount", self.mount.estimate),
             ("box", self.box_.estimate),
             ("lids", self.lids.estimate),

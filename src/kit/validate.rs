@@ -148,6 +148,33 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
         format!("dcdc.efficiency_worst = {}: above the typical {}", d.efficiency_worst, d.efficiency)
     });
     p.positive("dcdc.output_v", d.output_v);
+    p.check(d.input_v[0] > 0.0 && d.input_v[0] < d.input_v[1], || {
+        format!("dcdc.input_v = {:?}: must be [min, max] with 0 < min < max", d.input_v)
+    });
+
+    let w = &kit.power;
+    p.positive("power.cutoff_cell_v", w.cutoff_cell_v);
+    p.positive("power.alarm_cell_v", w.alarm_cell_v);
+    p.positive("power.fuse_a", w.fuse_a);
+    p.fraction("power.fuse_derating", w.fuse_derating);
+    p.positive("power.switch_rating_a", w.switch_rating_a);
+    p.positive("power.jetson_input_max_a", w.jetson_input_max_a);
+    p.check(w.jetson_input_v[0] > 0.0 && w.jetson_input_v[0] < w.jetson_input_v[1], || {
+        format!("power.jetson_input_v = {:?}: must be [min, max] with 0 < min < max", w.jetson_input_v)
+    });
+    for (i, wire) in w.wires.iter().enumerate() {
+        for (end, t) in [("from", &wire.from), ("to", &wire.to)] {
+            p.check(super::power::terminal(t).is_some(), || {
+                let known: Vec<String> = super::power::DEVICES
+                    .iter()
+                    .flat_map(|(d, ts)| ts.iter().map(move |t| format!("{d}:{t}")))
+                    .collect();
+                format!("power.wires[{i}].{end} = {t:?}: not a terminal (one of {})", known.join(", "))
+            });
+        }
+        p.positive(&format!("power.wires[{i}].length_mm"), wire.length_mm);
+        p.check(!wire.colour.trim().is_empty(), || format!("power.wires[{i}].colour: empty"));
+    }
     p.positive_all("dcdc.size_mm", &d.size_mm);
 
     let m = &kit.mount;

@@ -26,3 +26,4 @@ mod sshd;
 mod synthetic;
 mod synthetic_accuracy;
 mod units;
+mod wiring;
