@@ -16,6 +16,55 @@ use crate::kit::Kit;
 /// Intersection volumes below this (mm^3) count as touching, not overlapping.
 const TOUCH_MM3: f64 = 1e-3;
 
+/// Major diameters of the camera's threads (ISO M3; 1/4-20 UNC = 0.25 in).
+const M3_MAJOR_MM: f64 = 3.0;
+const QUARTER_20_MAJOR_MM: f64 = 6.35;
+
+/// The least thread a screw must engage to hold: about three pitches of M3 (0.5 mm).
+const MIN_ENGAGEMENT_MM: f64 = 1.5;
+
+/// Probe step along a line, mm.
+const PROBE_STEP_MM: f64 = 0.01;
+
+/// Whether a screw of radius `r` passes: the mesh is empty on its axis and on a circle of
+/// radius `r` around it; `at(d, cos, sin)` gives the point at distance `d` in that direction.
+fn screw_passes(mesh: &TriMesh, at: impl Fn(f64, f64, f64) -> [f64; 3], r: f64) -> bool {
+    (0..16).all(|k| {
+        let t = k as f64 * std::f64::consts::TAU / 16.0;
+        !mesh.contains(at(0.0, 1.0, 0.0)) && !mesh.contains(at(r, t.cos(), t.sin()))
+    })
+}
+
+/// The length of the first stretch of material along a line, probing from `from` towards `to`
+/// (`at(t)` is the point at parameter `t`): say the plate behind a counterbore.
+fn solid_run(mesh: &TriMesh, at: impl Fn(f64) -> [f64; 3], from: f64, to: f64) -> f64 {
+    let n = ((to - from).abs() / PROBE_STEP_MM) as usize;
+    let dir = (to - from).signum();
+    let p = |i: usize| from + dir * i as f64 * PROBE_STEP_MM;
+    let start = (0..=n).find(|&i| mesh.contains(at(p(i))));
+    match start {
+        None => 0.0,
+        Some(i0) => {
+            let end = (i0..=n).find(|&i| !mesh.contains(at(p(i)))).unwrap_or(n);
+            (end - i0) as f64 * PROBE_STEP_MM
+        }
+    }
+}
+
+/// How far the mesh is empty along a line from `from` towards `to`.
+fn free_run(mesh: &TriMesh, at: impl Fn(f64) -> [f64; 3], from: f64, to: f64) -> f64 {
+    let n = ((to - from).abs() / PROBE_STEP_MM) as usize;
+    let dir = (to - from).signum();
+    (0..=n).find(|&i| mesh.contains(at(from + dir * i as f64 * PROBE_STEP_MM))).unwrap_or(n) as f64 * PROBE_STEP_MM
+}
+
+/// The length of the BOM's screw whose name has `size` ("M3 x ") and `purpose`, in mm.
+fn bom_screw_length(kit: &Kit, size: &str, purpose: &str) -> Option<f64> {
+    let part = kit.parts.iter().find(|p| p.name.contains(size) && p.name.contains(purpose))?;
+    let rest = &part.name[part.name.find(size)? + size.len()..];
+    rest.split(|c: char| !(c.is_ascii_digit() || c == '.')).next()?.parse().ok()
+}
+
 /// One fit check's answer.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct FitCheck {
@@ -153,7 +202,6 @@ pub fn wall_thicknesses(kit: &Kit) -> Vec<(&'static str, f64)> {
     let b = &kit.box_;
     let m = &kit.mount;
     let l = &kit.lids;
-    let cam = &kit.camera;
     vec![
         ("box.wall_mm", b.wall_mm),
         ("box.floor_mm", b.floor_mm),
@@ -169,7 +217,7 @@ pub fn wall_thicknesses(kit: &Kit) -> Vec<(&'static str, f64)> {
         ("mount base above the tripod counterbore", m.base_thickness_mm - m.tripod_counterbore_depth_mm),
         (
             "mount upright beside an M3 counterbore",
-            m.width_mm / 2.0 - cam.rear_hole_spacing_mm / 2.0 - m.m3_counterbore_diameter_mm / 2.0,
+            m.width_mm / 2.0 - m.camera_screw_spacing_mm / 2.0 - m.m3_counterbore_diameter_mm / 2.0,
         ),
         ("mount gusset", m.base_thickness_mm / 2.0),
     ]
@@ -203,26 +251,26 @@ fn camera_checks(kit: &Kit) -> Vec<FitCheck> {
         format!("camera body overlaps the mount by {cam_hit:.3} mm^3"),
     )];
 
-    // The camera's own holes, from its data (not from the mount's layout).
+    // The camera's own holes, from its data (the mount is built from its own design values):
+    // a screw must pass where the camera's thread is, so the mesh must be empty on a circle of
+    // the screw's radius around the camera's hole axis, and walled beyond the clearance.
     let cam = &kit.camera;
     let s = cam.rear_hole_spacing_mm / 2.0;
     let hz = l.camera.min[2] + cam.rear_hole_height_mm;
-    let probe_x =
-        l.upright.min[0] + m.m3_counterbore_depth_mm + (m.upright_thickness_mm - m.m3_counterbore_depth_mm) / 2.0;
-    let r = m.m3_clearance_mm / 2.0 + 0.4;
+    let back = l.upright.min[0];
+    let probe_x = back + m.m3_counterbore_depth_mm + (m.upright_thickness_mm - m.m3_counterbore_depth_mm) / 2.0;
     let mut bad = Vec::new();
     for y in [-s, s] {
-        let through = !mesh.contains([probe_x, y, hz]) && !mesh.contains([l.upright.min[0] + 0.2, y, hz]);
-        let walled = mesh.contains([probe_x, y + r, hz]) && mesh.contains([probe_x, y, hz + r]);
-        if !(through && walled) {
+        let passes = screw_passes(&mesh, |d, a, b| [probe_x, y + d * a, hz + d * b], M3_MAJOR_MM / 2.0);
+        let walled = mesh.contains([probe_x, y + m.m3_clearance_mm / 2.0 + 0.4, hz]);
+        if !(passes && walled) {
             bad.push(format!("M3 at y = {y:+.1} mm"));
         }
     }
     let tx = cam.size_mm[0] - cam.tripod_from_front_mm;
-    let tr = m.tripod_clearance_mm / 2.0 + 0.4;
     let tz = m.base_thickness_mm - 0.5;
-    if mesh.contains([tx, 0.0, tz])
-        || !mesh.contains([tx + tr.max(m.tripod_counterbore_diameter_mm / 2.0 + 0.4), 0.0, tz])
+    if !screw_passes(&mesh, |d, a, b| [tx + d * a, d * b, tz], QUARTER_20_MAJOR_MM / 2.0)
+        || !mesh.contains([tx + m.tripod_counterbore_diameter_mm / 2.0 + 0.4, 0.0, tz])
     {
         bad.push("1/4-20".to_string());
     }
@@ -231,21 +279,50 @@ fn camera_checks(kit: &Kit) -> Vec<FitCheck> {
         bad.is_empty(),
         if bad.is_empty() {
             format!(
-                "two M3 clearance holes {:.1} mm apart at {:.1} mm above the shelf and the 1/4-20 clearance {:.1} mm behind the camera's front are open",
+                "an M3 screw passes at the camera's two threads {:.1} mm apart, {:.1} mm above the shelf, and a 1/4-20 at {:.1} mm behind its front",
                 cam.rear_hole_spacing_mm, cam.rear_hole_height_mm, cam.tripod_from_front_mm
             )
         } else {
-            format!("not open or not walled where the camera's holes are: {}", bad.join(", "))
+            format!("a screw does not pass where the camera's thread is: {}", bad.join(", "))
         },
     ));
-    let grip = m.upright_thickness_mm - m.m3_counterbore_depth_mm;
+
+    // The M3 screws of the BOM: the plate they clamp, measured on the mesh beside the hole
+    // (between the clearance and the counterbore), and how deep they then go into the camera.
+    let ring = (m.m3_clearance_mm + m.m3_counterbore_diameter_mm) / 4.0;
+    let grip = solid_run(&mesh, |x| [x, s + ring, hz], back - 1.0, 0.5);
+    let m3 = match bom_screw_length(kit, "M3 x ", "(camera to mount)") {
+        None => (false, "the BOM has no \"Screw M3 x L (camera to mount)\" line".to_string()),
+        Some(len) => {
+            let depth = len - grip;
+            (
+                depth >= MIN_ENGAGEMENT_MM && depth <= cam.rear_hole_max_insertion_mm,
+                format!(
+                    "M3 x {len:.0} through {grip:.2} mm of plate goes {depth:.2} mm into the camera (needs {MIN_ENGAGEMENT_MM}-{} mm)",
+                    cam.rear_hole_max_insertion_mm
+                ),
+            )
+        }
+    };
+    out.push(check("m3_screw_length", m3.0, m3.1));
+
+    // The 1/4-20 screw's head must sink into its counterbore (else the mount rocks on it), and
+    // the screw must reach the camera's thread without bottoming out.
+    let cb_ring = (m.tripod_clearance_mm + m.tripod_counterbore_diameter_mm) / 4.0;
+    let floor = solid_run(&mesh, |z| [tx + cb_ring, 0.0, z], -1.0, m.base_thickness_mm + 0.5);
+    let depth = m.base_thickness_mm - floor;
+    let radius = free_run(&mesh, |r| [tx + r, 0.0, depth / 2.0], 0.0, m.base_thickness_mm * 4.0);
+    let (head_d, head_h, len) =
+        (m.tripod_screw_head_diameter_mm, m.tripod_screw_head_height_mm, m.tripod_screw_length_mm);
+    let into = len - floor;
+    let c = kit.printer.clearance_mm;
     out.push(check(
-        "m3_screw_length",
-        true,
+        "tripod_screw_seats",
+        depth >= head_h && 2.0 * radius >= head_d + 2.0 * c && into >= MIN_ENGAGEMENT_MM && into <= cam.tripod_max_insertion_mm,
         format!(
-            "use M3 x {:.0} at most: {grip:.1} mm of plate plus the camera's {:.1} mm thread depth",
-            (grip + cam.rear_hole_max_insertion_mm).floor(),
-            cam.rear_hole_max_insertion_mm
+            "counterbore {:.2} mm wide and {depth:.2} mm deep for a {head_d} x {head_h} mm head; the {len} mm screw goes {into:.2} mm into the camera (needs {MIN_ENGAGEMENT_MM}-{} mm)",
+            2.0 * radius,
+            cam.tripod_max_insertion_mm
         ),
     ));
     out

@@ -243,8 +243,9 @@ impl MountLayout {
         let base = Aabb::new([-(ut + m.tab_length_mm), -hw, 0.0], [cd, hw, bt]);
         let upright = Aabb::new([-ut, -hw, 0.0], [0.0, hw, bt + ch]);
         let camera = Aabb::new([0.0, -cam.size_mm[1] / 2.0, bt], [cd, cam.size_mm[1] / 2.0, bt + ch]);
-        let s = cam.rear_hole_spacing_mm / 2.0;
-        let hz = bt + cam.rear_hole_height_mm;
+        // The mount's own design values: the fit checks hold them against the camera's data.
+        let s = m.camera_screw_spacing_mm / 2.0;
+        let hz = bt + m.camera_screw_height_mm;
         let hx = -(ut + m.tab_length_mm / 2.0);
         let hs = m.head_screw_spacing_mm / 2.0;
         let g = m.base_thickness_mm / 2.0;
@@ -253,7 +254,7 @@ impl MountLayout {
             upright,
             camera,
             m3_holes: [[-s, hz], [s, hz]],
-            tripod: [cd - cam.tripod_from_front_mm, 0.0],
+            tripod: [cd - m.tripod_hole_from_front_mm, 0.0],
             head_screws: [[hx, -hs], [hx, hs]],
             gussets: [[-hw, -hw + g], [hw - g, hw]],
         }

@@ -99,6 +99,8 @@ pub struct Camera {
     /// Height of the rear M3 holes above the camera's bottom face.
     pub rear_hole_height_mm: f64,
     pub rear_hole_max_insertion_mm: f64,
+    /// How deep a screw may go into the 1/4-20 thread.
+    pub tripod_max_insertion_mm: f64,
     /// Distance of the 1/4-20 thread behind the front face.
     pub tripod_from_front_mm: f64,
     /// `camera_link` relative to the tripod thread (x forward, y left, z up).
@@ -182,9 +184,19 @@ pub struct MountParams {
     pub m3_clearance_mm: f64,
     pub m3_counterbore_diameter_mm: f64,
     pub m3_counterbore_depth_mm: f64,
+    /// The mount's M3 holes, centre to centre: the design's answer to `camera.rear_hole_spacing_mm`.
+    pub camera_screw_spacing_mm: f64,
+    /// Their height above the shelf (for `camera.rear_hole_height_mm`).
+    pub camera_screw_height_mm: f64,
+    /// The 1/4-20 hole behind the camera's front face (for `camera.tripod_from_front_mm`).
+    pub tripod_hole_from_front_mm: f64,
     pub tripod_clearance_mm: f64,
     pub tripod_counterbore_diameter_mm: f64,
     pub tripod_counterbore_depth_mm: f64,
+    /// The bought 1/4-20 screw: head diameter and height, and length under the head.
+    pub tripod_screw_head_diameter_mm: f64,
+    pub tripod_screw_head_height_mm: f64,
+    pub tripod_screw_length_mm: f64,
 }
 
 /// The box's parameters.

@@ -112,6 +112,7 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
         )
     });
     p.positive("camera.rear_hole_max_insertion_mm", c.rear_hole_max_insertion_mm);
+    p.positive("camera.tripod_max_insertion_mm", c.tripod_max_insertion_mm);
     p.check(c.tripod_from_front_mm > 0.0 && c.tripod_from_front_mm < c.size_mm[0], || {
         format!(
             "camera.tripod_from_front_mm = {}: must be inside the camera's {} mm depth",
@@ -189,6 +190,12 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
         ("m3_counterbore_diameter_mm", m.m3_counterbore_diameter_mm),
         ("tripod_clearance_mm", m.tripod_clearance_mm),
         ("tripod_counterbore_diameter_mm", m.tripod_counterbore_diameter_mm),
+        ("camera_screw_spacing_mm", m.camera_screw_spacing_mm),
+        ("camera_screw_height_mm", m.camera_screw_height_mm),
+        ("tripod_hole_from_front_mm", m.tripod_hole_from_front_mm),
+        ("tripod_screw_head_diameter_mm", m.tripod_screw_head_diameter_mm),
+        ("tripod_screw_head_height_mm", m.tripod_screw_head_height_mm),
+        ("tripod_screw_length_mm", m.tripod_screw_length_mm),
     ] {
         p.positive(&format!("mount.{k}"), v);
     }

@@ -162,12 +162,63 @@ fn fit_checks_fail_when_the_parameters_leave_no_clearance() {
     assert_eq!(failing(&["box.jetson_margin_mm=0.1"]), ["board_fits"]);
     assert!(failing(&["box.battery_margin_mm=0.0"]).contains(&"battery_fits".to_string()));
     assert_eq!(failing(&["lids.lip_wall_mm=1.0"]), ["walls_at_least_min_wall"]);
-    let l = pepper_kit::cad::layout::MountLayout::new(&kit);
-    assert!((l.m3_holes[1][0] - l.m3_holes[0][0] - kit.camera.rear_hole_spacing_mm).abs() < 1e-9);
-    // Larger clearance still builds closed parts that fit.
-    let loose = kit.with_overrides(&["printer.clearance_mm=0.6".into()]).unwrap();
+    // Larger clearance still builds closed parts that fit, once the tripod screw's counterbore
+    // (a design value) is widened for the 11.1 mm head: 11.1 + 2 x 0.6 = 12.3 mm.
+    assert_eq!(failing(&["printer.clearance_mm=0.6"]), ["tripod_screw_seats"]);
+    let loose = kit
+        .with_overrides(&["printer.clearance_mm=0.6".into(), "mount.tripod_counterbore_diameter_mm=12.4".into()])
+        .unwrap();
     assert!(fit::fit_checks(&loose).iter().all(|c| c.ok));
     assert!(cad::build_all(&loose).iter().all(|p| p.mesh.check().ok()));
+}
+
+/// The fit checks failing on the default kit with `sets` applied.
+fn failing_fit_checks(sets: &[&str]) -> Vec<String> {
+    let k = Kit::builtin().with_overrides(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap();
+    fit::fit_checks(&k).into_iter().filter(|c| !c.ok).map(|c| c.name).collect()
+}
+
+#[test]
+fn the_mount_is_checked_against_the_cameras_data_not_its_own_design() {
+    // The vendor's data moves while the mount's design stays: the screw no longer passes.
+    // The M3 clearance (3.4 mm) leaves a 3.0 mm screw 0.2 mm of play each side (less the
+    // polygon's flats): 45.2 mm apart is 0.1 mm per hole and passes, 45.6 mm does not.
+    assert!(failing_fit_checks(&["camera.rear_hole_spacing_mm=45.2"]).is_empty());
+    assert_eq!(failing_fit_checks(&["camera.rear_hole_spacing_mm=45.6"]), ["camera_holes_line_up"]);
+    assert_eq!(failing_fit_checks(&["camera.rear_hole_height_mm=13.0"]), ["camera_holes_line_up"]);
+    // 1/4-20 (6.35 mm) in a 6.8 mm hole: 0.225 mm of play.
+    assert_eq!(failing_fit_checks(&["camera.tripod_from_front_mm=15.4"]), ["camera_holes_line_up"]);
+    // The same change in the design alone is caught the same way.
+    assert_eq!(failing_fit_checks(&["mount.camera_screw_spacing_mm=44.4"]), ["camera_holes_line_up"]);
+}
+
+#[test]
+fn the_screws_of_the_bom_are_checked_against_the_plates_measured_on_the_mesh() {
+    // By hand: M3 x 6 through 6 - 3 = 3 mm of upright goes 3 mm into the camera's 3 mm thread;
+    // the 1/4 in (6.35 mm) screw through 6 - 3.8 = 2.2 mm of base goes 4.15 mm in.
+    let kit = Kit::builtin();
+    let checks = fit::fit_checks(&kit);
+    let detail = |name: &str| checks.iter().find(|c| c.name == name).unwrap().detail.clone();
+    assert!(
+        detail("m3_screw_length").contains("through 3.00 mm of plate goes 3.00 mm"),
+        "{}",
+        detail("m3_screw_length")
+    );
+    assert!(
+        detail("tripod_screw_seats").contains("3.80 mm deep") && detail("tripod_screw_seats").contains("4.15 mm into")
+    );
+    // A longer M3 from the BOM bottoms out in the camera.
+    let text =
+        pepper_kit::kit::DEFAULT_KIT_TOML.replace("Screw M3 x 6 (camera to mount)", "Screw M3 x 8 (camera to mount)");
+    let long = Kit::parse(&text, std::path::Path::new("k.toml")).unwrap();
+    let failed: Vec<_> = fit::fit_checks(&long).into_iter().filter(|c| !c.ok).map(|c| c.name).collect();
+    assert_eq!(failed, ["m3_screw_length"]);
+    // The old 2.5 mm counterbore leaves the 3.35 mm button head proud: the mount would rock.
+    assert_eq!(failing_fit_checks(&["mount.tripod_counterbore_depth_mm=2.5"]), ["tripod_screw_seats"]);
+    // A socket-cap head (0.375 in wide, 0.25 in tall) does not sink into this counterbore.
+    assert_eq!(failing_fit_checks(&["mount.tripod_screw_head_height_mm=6.35"]), ["tripod_screw_seats"]);
+    // A 3/8 in screw goes 7.3 mm into the camera's thread, past the 5 mm it may use.
+    assert_eq!(failing_fit_checks(&["mount.tripod_screw_length_mm=9.525"]), ["tripod_screw_seats"]);
 }
 
 #[test]
