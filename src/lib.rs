@@ -19,6 +19,7 @@ pub mod bom;
 pub mod cad;
 pub mod cli;
 pub mod config;
+pub mod doctor;
 pub mod error;
 pub mod flash;
 pub mod kit;

@@ -11,6 +11,7 @@ mod cad_cmd;
 mod config_cmd;
 mod connect;
 mod detect;
+mod doctor_cmd;
 mod facts_cmd;
 mod flash_cmd;
 pub(crate) mod images;
@@ -87,6 +88,8 @@ pub enum Commands {
     Facts(facts_cmd::FactsArgs),
     /// Provision Jetsons over SSH, idempotently (--check for a dry run).
     Provision(provision_cmd::ProvisionArgs),
+    /// Check a running kit end to end: each check passes, fails with the fix, or is skipped with why.
+    Doctor(doctor_cmd::DoctorArgs),
     /// ROS1 bag files: summarise one.
     #[command(subcommand)]
     Bag(bag_cmd::BagCommand),
@@ -189,6 +192,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Commands::Flash(cmd) => flash_cmd::run(cmd, &settings, &out),
         Commands::Facts(args) => facts_cmd::run(args, &settings, &out),
         Commands::Provision(args) => provision_cmd::run(args, &settings, &out),
+        Commands::Doctor(args) => doctor_cmd::run(args, &settings, &out),
         Commands::Bag(cmd) => bag_cmd::run(cmd, &settings, &out),
     }
 }

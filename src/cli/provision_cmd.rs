@@ -10,7 +10,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use super::Output;
 use super::connect::{ConnectArgs, host};
 use crate::error::{Error, Result};
-use crate::provision::{self, Mode, Status, Wanted, steps};
+use crate::provision::{self, Mode, Status, Wanted, defaults, steps};
 use crate::remote::facts::Facts;
 
 #[derive(Debug, Args)]
@@ -36,22 +36,22 @@ pub struct ProvisionArgs {
     #[arg(long, value_name = "FILE")]
     pub kit: Option<PathBuf>,
     /// Wanted swap on disk in MiB (/swapfile; JetPack's zram is RAM and does not count).
-    #[arg(long, default_value_t = 4096)]
+    #[arg(long, default_value_t = defaults::SWAP_MIB)]
     pub swap_mib: u64,
     /// The Jetson's Ethernet port that goes to Pepper.
-    #[arg(long, default_value = "eth0")]
+    #[arg(long, default_value = defaults::LINK_INTERFACE)]
     pub link_interface: String,
     /// The Jetson's static address on the Pepper link.
-    #[arg(long, default_value = "192.168.100.2/24")]
+    #[arg(long, default_value = defaults::LINK_ADDRESS)]
     pub link_address: String,
     /// Pepper's address on the link.
-    #[arg(long, default_value = "192.168.100.1")]
+    #[arg(long, default_value = defaults::PEPPER_IP)]
     pub pepper_ip: String,
     /// The robot's NAOqi version (2.9: port 9503 with credentials; older: 9559).
-    #[arg(long, default_value = "2.9")]
+    #[arg(long, default_value = defaults::NAOQI_VERSION)]
     pub naoqi_version: String,
     /// The NAOqi user; the password comes from PEPPER_KIT_NAOQI_PASSWORD, never a flag.
-    #[arg(long, default_value = "nao")]
+    #[arg(long, default_value = defaults::NAOQI_USER)]
     pub naoqi_user: String,
 }
 

@@ -99,8 +99,14 @@ impl OutputFrame {
     /// `child` (which must be `camera_link`) in `parent`.
     pub fn from_extrinsics_file(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_extrinsics_text(&text, path)
+    }
+
+    /// [`OutputFrame::from_extrinsics_file`] of text already read (from a Jetson, say);
+    /// `path` names it in errors.
+    pub fn from_extrinsics_text(text: &str, path: &Path) -> Result<Self> {
         let hint = "expected YAML with parent, child: camera_link, translation: [x, y, z] and rotation_rpy_deg or quaternion_wxyz";
-        let f: ExtrinsicsFile = serde_yaml_ng::from_str(&text)
+        let f: ExtrinsicsFile = serde_yaml_ng::from_str(text)
             .map_err(|e| Error::input(path, format!("malformed extrinsics: {e}")).with_hint(hint))?;
         if f.child != "camera_link" {
             return Err(

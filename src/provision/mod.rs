@@ -44,7 +44,35 @@ pub struct Wanted {
     pub provision: settings::ProvisionSettings,
 }
 
+/// The defaults of `provision`'s flags (also what `doctor` plans provision's checks with).
+pub mod defaults {
+    pub const SWAP_MIB: u64 = 4096;
+    pub const LINK_INTERFACE: &str = "eth0";
+    pub const LINK_ADDRESS: &str = "192.168.100.2/24";
+    pub const PEPPER_IP: &str = "192.168.100.1";
+    pub const NAOQI_VERSION: &str = "2.9";
+    pub const NAOQI_USER: &str = "nao";
+}
+
 impl Wanted {
+    /// The wishes of a `provision` run with its default flags, `power_mode` and the settings'
+    /// `[provision]`: what the doctor plans provision's read-only checks against.
+    pub fn defaults(power_mode: &str, provision: settings::ProvisionSettings) -> Wanted {
+        Wanted {
+            hostname: None,
+            authorize_keys: vec![],
+            power_mode: power_mode.to_string(),
+            swap_mib: defaults::SWAP_MIB,
+            link_interface: defaults::LINK_INTERFACE.into(),
+            link_address: defaults::LINK_ADDRESS.into(),
+            pepper_ip: defaults::PEPPER_IP.into(),
+            naoqi_version: defaults::NAOQI_VERSION.into(),
+            naoqi_user: defaults::NAOQI_USER.into(),
+            naoqi_password: None,
+            provision,
+        }
+    }
+
     /// Refuses any string that would be malformed in the file it goes into: the hostname
     /// (`/etc/hostname`, `/etc/hosts`), the keys (authorized_keys), the interface and addresses
     /// (the NetworkManager keyfile, naoqi.conf, ros.env), the NAOqi version, user and password

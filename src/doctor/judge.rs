@@ -1,0 +1,539 @@
+//! The doctor's judgements: pure functions from what was read on the device (facts, files,
+//! command output, measured rates) to a [`Check`]. No I/O here; [`super::gather`] reads.
+
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
+
+use super::status::{self, MIN_PROCESSED_HZ, RuntimeStatus, SERVICE, STALE_AFTER_S, STATUS_PATH};
+use super::{Check, Outcome};
+use crate::error::{Error, Result};
+use crate::provision::Plan;
+use crate::remote::facts::{Facts, QSPI_UPDATE_ADVICE, QspiSupport, qspi_supports};
+
+/// Where an SSH connection failed: the host answered and refused us (a changed or unknown host
+/// key, a refused login: a check that fails), or it could not be reached at all.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SshFailure {
+    Refused,
+    Unreachable,
+}
+
+/// Sorts an SSH connection error (the messages of [`crate::remote::ssh`]).
+pub fn ssh_failure(e: &Error) -> SshFailure {
+    let text = e.to_string();
+    if ["host key has CHANGED", "unknown host:", "authentication failed", "unreadable known_hosts"]
+        .iter()
+        .any(|m| text.contains(m))
+    {
+        SshFailure::Refused
+    } else {
+        SshFailure::Unreachable
+    }
+}
+
+/// The `ssh` check of a failed connection.
+pub fn ssh_error(e: &Error) -> Check {
+    let fix = e.hint().unwrap_or("check the address, the Jetson's power and its network link").to_string();
+    Check::new("ssh", Outcome::fail(e.to_string(), fix), "")
+}
+
+/// L4T and JetPack of a Jetson, or why it is not one.
+pub fn l4t(f: &Facts) -> Check {
+    let Some(j) = &f.jetson else {
+        return Check::new(
+            "l4t",
+            Outcome::fail(
+                format!("{} is not a Jetson (no /etc/nv_tegra_release; {} {})", f.target, f.os_id, f.os_version),
+                "point --host at the kit's Jetson Orin Nano",
+            ),
+            "",
+        );
+    };
+    let detail = format!(
+        "{} on L4T {} (JetPack {}), Ubuntu {}",
+        j.model,
+        j.l4t,
+        j.jetpack.as_deref().unwrap_or("?"),
+        f.os_version
+    );
+    let major = f.l4t_major();
+    let outcome = match (major, j.jetpack.as_ref()) {
+        (Some(35 | 36), Some(_)) => Outcome::Pass,
+        _ => Outcome::fail(
+            format!("L4T {:?} is not a JetPack 5 (R35) or JetPack 6 (R36) release the kit knows", j.l4t),
+            "flash JetPack 5.1.3 or 6.2 (`pepper-kit flash sd` or `pepper-kit flash l4t`)",
+        ),
+    };
+    Check::new("l4t", outcome, detail)
+}
+
+/// The QSPI (UEFI) firmware against the running release: JetPack 6 needs 36.x firmware.
+pub fn qspi_firmware(f: &Facts) -> Check {
+    let (Some(j), Some(major)) = (&f.jetson, f.l4t_major()) else {
+        return Check::new("qspi-firmware", Outcome::skip("not a Jetson on a known L4T release"), "");
+    };
+    let jetpack = major.saturating_sub(30);
+    let fw = j.qspi_firmware.as_ref();
+    let detail = fw.map(|q| format!("bios_version {} ({})", q.raw, q.version())).unwrap_or_default();
+    let outcome = match qspi_supports(jetpack, fw) {
+        QspiSupport::Supported => match fw {
+            Some(q) if q.version() != j.l4t => {
+                return Check::new(
+                    "qspi-firmware",
+                    Outcome::Pass,
+                    format!("{detail}; L4T is {}: a capsule update may be pending (it applies at a reboot)", j.l4t),
+                );
+            }
+            _ => Outcome::Pass,
+        },
+        QspiSupport::Newer { have } => {
+            return Check::new(
+                "qspi-firmware",
+                Outcome::Pass,
+                format!("{detail}: newer than L4T {} ({have}); it booted, so it is left alone", j.l4t),
+            );
+        }
+        QspiSupport::TooOld { need, have } => Outcome::fail(
+            format!("the QSPI firmware {have} is older than JetPack {jetpack} needs ({need})"),
+            QSPI_UPDATE_ADVICE,
+        ),
+        QspiSupport::Unknown => Outcome::fail(
+            format!("{} is missing or not a version", crate::remote::facts::BIOS_VERSION_PATH),
+            "read the version on the boot screen (\"Jetson UEFI firmware (version ...)\")",
+        ),
+    };
+    Check::new("qspi-firmware", outcome, detail)
+}
+
+/// A check made by one of provision's steps, planned and not applied: nothing to change passes;
+/// a change it would make fails with the reasons and `fix`; the step's error fails with its hint.
+pub fn from_step(name: &'static str, plan: Result<Plan>, fix: &str, pass_detail: &str) -> Check {
+    match plan {
+        Ok(p) if p.skip.is_some() => Check::new(name, Outcome::skip(p.skip.unwrap_or_default()), ""),
+        Ok(p) if p.is_unchanged() => Check::new(name, Outcome::Pass, p.note.unwrap_or_else(|| pass_detail.to_string())),
+        Ok(p) => {
+            let commands: Vec<String> = p.actions.iter().map(|a| a.describe()).collect();
+            Check::new(
+                name,
+                Outcome::fail(p.reason.join("; "), fix),
+                format!("provision would run: {}", commands.join("; ")),
+            )
+        }
+        Err(e) => Check::new(name, Outcome::fail(e.to_string(), e.hint().unwrap_or(fix)), ""),
+    }
+}
+
+/// Two step checks as one (librealsense and realsense-ros, the pinned pair): the first failure
+/// wins, else both pass (or are skipped) together.
+pub fn both(name: &'static str, a: Check, b: Check, pass_detail: &str) -> Check {
+    match (&a.outcome, &b.outcome) {
+        (Outcome::Fail { .. }, _) => Check { name, ..a },
+        (_, Outcome::Fail { .. }) => Check { name, ..b },
+        (Outcome::Skip { why: x }, Outcome::Skip { why: y }) => {
+            Check::new(name, Outcome::skip(format!("{x}; {y}")), "")
+        }
+        _ => Check::new(name, Outcome::Pass, pass_detail),
+    }
+}
+
+/// The engine set's metadata (`engines/<key16>/engine.json`, the shared format), the fields the
+/// doctor compares.
+#[derive(Clone, Debug, Deserialize)]
+pub struct EngineMeta {
+    pub key: String,
+    pub model_sha256: String,
+    pub tensorrt: String,
+    pub l4t: String,
+    pub gpu: String,
+    pub precision: String,
+    pub input: [u32; 2],
+}
+
+impl EngineMeta {
+    /// SHA-256 (hex) over the canonical JSON of the keyed fields: keys sorted, no spaces.
+    pub fn computed_key(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let mut m: BTreeMap<&str, serde_json::Value> = BTreeMap::new();
+        m.insert("model_sha256", self.model_sha256.clone().into());
+        m.insert("tensorrt", self.tensorrt.clone().into());
+        m.insert("l4t", self.l4t.clone().into());
+        m.insert("gpu", self.gpu.clone().into());
+        m.insert("precision", self.precision.clone().into());
+        m.insert("input", serde_json::json!(self.input));
+        let text = serde_json::to_string(&m).expect("plain values serialise");
+        Sha256::digest(text.as_bytes()).iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+/// The TensorRT release of a Debian package version: `10.3.0.30-1+cuda12.5` is `10.3.0`.
+pub fn tensorrt_release(package_version: &str) -> String {
+    let upstream = package_version.split(['-', '+', '~']).next().unwrap_or("");
+    upstream.split('.').take(3).collect::<Vec<_>>().join(".")
+}
+
+/// The GPU family of a Jetson's device-tree model (`NVIDIA Jetson Orin Nano ...` is `Orin`).
+pub fn gpu_family(model: &str) -> Option<&'static str> {
+    ["Orin", "Xavier"].into_iter().find(|f| model.contains(f))
+}
+
+/// What the engine is compared with: the device and the deployed model.
+#[derive(Clone, Debug, Default)]
+pub struct EngineContext {
+    /// `engine.json` of `engines/active`, when it exists.
+    pub json: Option<String>,
+    /// The folder `engines/active` points to.
+    pub folder: Option<String>,
+    /// The device's TensorRT package version.
+    pub tensorrt_package: Option<String>,
+    pub l4t: String,
+    pub model: String,
+    /// SHA-256 of the deployed release's models (`current/share/*.onnx`); empty without one.
+    pub deployed_model_sha256: Vec<String>,
+}
+
+const ENGINE_FIX: &str = "run `pepper-kit model build --host HOST` to build the engine on this Jetson";
+
+/// The active engine set matches the device (TensorRT, L4T, GPU) and the deployed model, and
+/// its folder is named by its key.
+pub fn engine(c: &EngineContext) -> Check {
+    let name = "engine";
+    let Some(text) = &c.json else {
+        return Check::new(
+            name,
+            Outcome::fail("no engine: /opt/pepper-kit/engines/active/engine.json is missing", ENGINE_FIX),
+            "",
+        );
+    };
+    let e: EngineMeta = match serde_json::from_str(text) {
+        Ok(e) => e,
+        Err(err) => {
+            return Check::new(
+                name,
+                Outcome::fail(format!("engine.json is not an engine set's metadata: {err}"), ENGINE_FIX),
+                "",
+            );
+        }
+    };
+    let mut wrong = Vec::new();
+    let trt = c.tensorrt_package.as_deref().map(tensorrt_release);
+    match &trt {
+        Some(t) if *t == e.tensorrt => {}
+        Some(t) => wrong.push(format!("built with TensorRT {}, the device has {t}", e.tensorrt)),
+        None => wrong.push("the device has no TensorRT package (tensorrt)".to_string()),
+    }
+    if e.l4t != c.l4t {
+        wrong.push(format!("built on L4T {}, the device runs {}", e.l4t, c.l4t));
+    }
+    let family = gpu_family(&c.model);
+    if family.is_none_or(|f| e.gpu.split_whitespace().next() != Some(f)) {
+        wrong.push(format!("built for GPU {:?}, the device is a {}", e.gpu, c.model));
+    }
+    if !c.deployed_model_sha256.is_empty() && !c.deployed_model_sha256.contains(&e.model_sha256) {
+        let have: Vec<&str> = c.deployed_model_sha256.iter().map(|s| short(s)).collect();
+        wrong.push(format!("built from model {}, the deployed model is {}", short(&e.model_sha256), have.join(", ")));
+    }
+    let key = e.computed_key();
+    if key != e.key {
+        wrong.push(format!("its key {} is not the hash of its fields ({})", short(&e.key), short(&key)));
+    }
+    if let Some(folder) = &c.folder {
+        let base = folder.rsplit('/').next().unwrap_or(folder);
+        if !e.key.starts_with(base) || base.len() != 16 {
+            wrong.push(format!(
+                "engines/active points to {base}, not to its key's folder {}",
+                &e.key[..16.min(e.key.len())]
+            ));
+        }
+    }
+    let model = if c.deployed_model_sha256.is_empty() {
+        "no deployed release: the model is not compared"
+    } else {
+        "the deployed model"
+    };
+    let detail = format!(
+        "{} {} {}x{} for TensorRT {} on L4T {} ({}; {model}; GPU compared by family from the device-tree model)",
+        &e.key[..16.min(e.key.len())],
+        e.precision,
+        e.input[0],
+        e.input[1],
+        e.tensorrt,
+        e.l4t,
+        e.gpu
+    );
+    if wrong.is_empty() {
+        Check::new(name, Outcome::Pass, detail)
+    } else {
+        Check::new(name, Outcome::fail(format!("the engine does not match: {}", wrong.join("; ")), ENGINE_FIX), detail)
+    }
+}
+
+fn short(hex: &str) -> &str {
+    &hex[..12.min(hex.len())]
+}
+
+/// `systemctl is-active pepper-kit.service` printed `state`.
+pub fn service(state: &str) -> Check {
+    let state = if state.is_empty() { "unknown" } else { state };
+    if state == "active" {
+        return Check::new("runtime-service", Outcome::Pass, format!("{SERVICE} is active"));
+    }
+    Check::new(
+        "runtime-service",
+        Outcome::fail(
+            format!("{SERVICE} is {state}: the perception runtime is not running"),
+            format!("sudo systemctl start {SERVICE}; if it stops again, read `journalctl -u {SERVICE} -n 50`"),
+        ),
+        "",
+    )
+}
+
+/// The status file, by the device's clock `now_unix`; judged only when the service runs.
+pub fn status_file(text: Option<&str>, now_unix: f64, service_active: bool) -> Check {
+    let name = "status-file";
+    if !service_active {
+        return Check::new(name, Outcome::skip(format!("{SERVICE} is not running (see runtime-service)")), "");
+    }
+    let logs = format!("read `journalctl -u {SERVICE} -n 50`, then `sudo systemctl restart {SERVICE}`");
+    let Some(text) = text else {
+        return Check::new(
+            name,
+            Outcome::fail(format!("{STATUS_PATH} is missing: the runtime writes no status"), logs),
+            "",
+        );
+    };
+    let s: RuntimeStatus = match status::parse(text) {
+        Ok(s) => s,
+        Err(e) => return Check::new(name, Outcome::fail(format!("{STATUS_PATH}: {e}"), logs), ""),
+    };
+    let age = status::age_s(&s, now_unix);
+    let detail = format!(
+        "pid {}, {:.1} Hz in, {:.1} Hz processed, {} drops, {} people, provider {}, updated {age:.1} s ago, last error: {}",
+        s.pid,
+        s.input_hz,
+        s.processed_hz,
+        s.drops,
+        s.people,
+        s.provider,
+        s.last_error.as_deref().unwrap_or("none")
+    );
+    let outcome = if age > STALE_AFTER_S {
+        Outcome::fail(
+            format!("the status was last written {age:.0} s ago (it is rewritten every second): the runtime is hung"),
+            logs,
+        )
+    } else if s.processed_hz < MIN_PROCESSED_HZ {
+        let fix = if s.input_hz < MIN_PROCESSED_HZ {
+            "the camera itself is slow: see camera-topics and camera-link".to_string()
+        } else if s.provider != "TensorRT" {
+            format!(
+                "the runtime runs on {}, not TensorRT: check the engine (`pepper-kit model build`) and onnxruntime.provider",
+                s.provider
+            )
+        } else {
+            "check the power mode (power-mode) and the board's temperature (tegrastats)".to_string()
+        };
+        Outcome::fail(
+            format!(
+                "processing {:.1} Hz, below {MIN_PROCESSED_HZ} Hz (the camera gives {:.1} Hz)",
+                s.processed_hz, s.input_hz
+            ),
+            fix,
+        )
+    } else {
+        Outcome::Pass
+    };
+    Check::new(name, outcome, detail)
+}
+
+/// `/etc/pepper-kit/naoqi.conf` (as provision writes it) as KEY=VALUE.
+pub fn parse_env(text: &str) -> BTreeMap<String, String> {
+    text.lines()
+        .map(str::trim)
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| l.split_once('='))
+        .map(|(k, v)| (k.trim().to_string(), v.trim().trim_matches('"').to_string()))
+        .collect()
+}
+
+/// NAOqi's address from naoqi.conf, validated: an IP address and a port.
+pub fn naoqi_address(conf: &str) -> std::result::Result<(std::net::IpAddr, u16), String> {
+    let kv = parse_env(conf);
+    let ip = kv.get("NAOQI_IP").ok_or("NAOQI_IP is not set")?;
+    let port = kv.get("NAOQI_PORT").ok_or("NAOQI_PORT is not set")?;
+    let ip: std::net::IpAddr = ip.parse().map_err(|_| format!("NAOQI_IP {ip:?} is not an IP address"))?;
+    let port: u16 = port.parse().map_err(|_| format!("NAOQI_PORT {port:?} is not a port"))?;
+    Ok((ip, port))
+}
+
+/// NAOqi 2.5's plain port; 2.8 and later listen on 9503 (TLS, and 2.9 wants a login).
+pub const NAOQI_PLAIN_PORT: u16 = 9559;
+
+/// The NAOqi check: naoqi.conf, the credentials 2.9 needs, and `tcp` (the result of a TCP
+/// connection from the Jetson to the robot's port; `Err` with the error text).
+pub fn naoqi(conf: Option<&str>, credentials: bool, tcp: Option<std::result::Result<(), String>>) -> Check {
+    let name = "naoqi";
+    let provision = "run `pepper-kit provision --host HOST --pepper-ip IP --naoqi-version V` (step naoqi)";
+    let Some(conf) = conf else {
+        return Check::new(name, Outcome::fail("/etc/pepper-kit/naoqi.conf is missing", provision), "");
+    };
+    let (ip, port) = match naoqi_address(conf) {
+        Ok(a) => a,
+        Err(e) => return Check::new(name, Outcome::fail(format!("/etc/pepper-kit/naoqi.conf: {e}"), provision), ""),
+    };
+    let needs_login = port != NAOQI_PLAIN_PORT;
+    let verified = "TCP reachability from the Jetson and that credentials are configured; the login itself \
+                    (qi protocol) is not tried";
+    let detail =
+        format!("{ip}:{port}, credentials {}; verified: {verified}", if credentials { "configured" } else { "absent" });
+    let outcome = match tcp {
+        None => Outcome::skip("the port was not tried"),
+        Some(Err(e)) => {
+            let advice = if e.contains("refused") {
+                "connection refused: on NAOqi 2.8 and later the port is 9503, not 9559 (naoqi_driver `nao_port:=9503`; \
+                 `pepper-kit provision --naoqi-version 2.9`); NAOqi 2.5 listens on 9559. Check too that the robot is awake"
+            } else {
+                "check the Ethernet link to Pepper (`ping` the robot from the Jetson), its address and that it is on"
+            };
+            Outcome::fail(format!("NAOqi at {ip}:{port} is not reachable from the Jetson: {e}"), advice)
+        }
+        Some(Ok(())) if needs_login && !credentials => Outcome::fail(
+            format!(
+                "NAOqi on port {port} (2.8+) needs a login and /etc/pepper-kit/naoqi-credentials is missing or empty"
+            ),
+            "set PEPPER_KIT_NAOQI_PASSWORD and run `pepper-kit provision --host HOST` (step naoqi)",
+        ),
+        Some(Ok(())) => Outcome::Pass,
+    };
+    Check::new(name, outcome, detail)
+}
+
+/// Where the calibration's extrinsics live on the Jetson (survives deploys).
+pub const EXTRINSICS_PATH: &str = "/opt/pepper-kit/calibration/extrinsics.yaml";
+
+/// The camera's roll in `base_link` may differ from the mount's level by this much: Pepper's head
+/// has no roll joint (HeadYaw, HeadPitch) and the mount holds the camera level.
+pub const ROLL_TOLERANCE_DEG: f64 = 3.0;
+
+/// HeadPitch's range (pepper.urdf, hardware-facts.md): -0.706858 .. +0.637045 rad.
+pub const HEAD_PITCH_RAD: [f64; 2] = [-0.706858, 0.637045];
+/// HeadYaw's range: +-2.08567 rad.
+pub const HEAD_YAW_RAD: f64 = 2.08567;
+
+/// The calibration's extrinsics: present, parseable, and within what the CAD mount allows.
+pub fn calibration(text: Option<&str>) -> Check {
+    let name = "calibration";
+    let calibrate = "calibrate the camera and record its pose in /opt/pepper-kit/calibration/extrinsics.yaml \
+                     (format: calibration/example-extrinsics.yaml)";
+    let Some(text) = text else {
+        return Check::new(name, Outcome::fail(format!("{EXTRINSICS_PATH} is missing"), calibrate), "");
+    };
+    let frame = match crate::perception::frames::OutputFrame::from_extrinsics_text(text, EXTRINSICS_PATH.as_ref()) {
+        Ok(f) => f,
+        Err(e) => return Check::new(name, Outcome::fail(e.to_string(), e.hint().unwrap_or(calibrate)), ""),
+    };
+    let (r, p, y) = frame.camera_pose.rotation.euler_angles();
+    let (r, p, y) = (f64::from(r).to_degrees(), f64::from(p).to_degrees(), f64::from(y).to_degrees());
+    let t = frame.camera_pose.translation.vector;
+    let detail = format!(
+        "camera_link in {} at [{:.3}, {:.3}, {:.3}] m, roll {r:.1} pitch {p:.1} yaw {y:.1} deg; compared: roll against the \
+         level mount (+-{ROLL_TOLERANCE_DEG} deg), pitch and yaw against the head's joint ranges; not compared: the \
+         translation and the exact angles (the Head-frame nominal comes with issue 12)",
+        frame.name, t.x, t.y, t.z
+    );
+    let tol = ROLL_TOLERANCE_DEG;
+    let pitch = [HEAD_PITCH_RAD[0].to_degrees() - tol, HEAD_PITCH_RAD[1].to_degrees() + tol];
+    let yaw = HEAD_YAW_RAD.to_degrees() + tol;
+    let mut wrong = Vec::new();
+    if frame.name != "base_link" {
+        wrong.push(format!("its parent frame is {}, not base_link", frame.name));
+    }
+    if r.abs() > tol {
+        wrong.push(format!("roll {r:.1} deg: the mount holds the camera level (within {tol} deg)"));
+    }
+    if !(pitch[0]..=pitch[1]).contains(&p) {
+        wrong.push(format!(
+            "pitch {p:.1} deg is outside what HeadPitch reaches ({:.1} to {:.1} deg)",
+            pitch[0], pitch[1]
+        ));
+    }
+    if y.abs() > yaw {
+        wrong.push(format!("yaw {y:.1} deg is beyond HeadYaw's +-{yaw:.1} deg"));
+    }
+    if wrong.is_empty() {
+        Check::new(name, Outcome::Pass, detail)
+    } else {
+        Check::new(
+            name,
+            Outcome::fail(
+                format!("the extrinsics are not what the mount allows: {}", wrong.join("; ")),
+                format!("check the camera sits flat on its mount, then {calibrate}"),
+            ),
+            detail,
+        )
+    }
+}
+
+/// naoqi_driver publishes `/joint_states` at about 15 Hz (hardware-facts.md): below 10 Hz the
+/// robot's pose in TF lags the camera.
+pub const MIN_JOINT_STATES_HZ: f64 = 10.0;
+/// realsense2_camera gives 30 Hz: the camera topics must keep [`MIN_PROCESSED_HZ`].
+pub const MIN_CAMERA_TOPIC_HZ: f64 = MIN_PROCESSED_HZ;
+
+/// The ROS master's answer: `Err` with why it did not.
+pub fn ros_master(uri: &str, result: &std::result::Result<(), String>) -> Check {
+    match result {
+        Ok(()) => Check::new("ros-master", Outcome::Pass, format!("{uri} answers")),
+        Err(e) => Check::new(
+            "ros-master",
+            Outcome::fail(
+                format!("the ROS master at {uri} does not answer: {e}"),
+                "on the Jetson: `systemctl status ros-master.service` (`sudo systemctl restart ros-master.service`); \
+                 from this machine the Jetson must reach back: set ROS_IP to this machine's address on the kit's network, \
+                 or give --ros-master",
+            ),
+            "",
+        ),
+    }
+}
+
+/// Every topic of `rates` at `min_hz` or more; a silent or slow one fails naming `unit`, the
+/// service that publishes it.
+pub fn topic_rates(
+    name: &'static str,
+    rates: &[super::rates::TopicRate],
+    min_hz: f64,
+    unit: &str,
+    window_s: f64,
+) -> Check {
+    let seen: Vec<String> = rates
+        .iter()
+        .map(|r| match r.hz {
+            Some(hz) => format!("{} {hz:.1} Hz ({} messages)", r.topic, r.messages),
+            None => format!("{} {} messages", r.topic, r.messages),
+        })
+        .collect();
+    let detail = format!("over {window_s:.0} s, at least {min_hz} Hz wanted: {}", seen.join(", "));
+    let bad: Vec<String> = rates
+        .iter()
+        .filter_map(|r| match r.hz {
+            Some(hz) if hz >= min_hz => None,
+            Some(hz) => Some(format!("{} is at {hz:.1} Hz, below {min_hz} Hz", r.topic)),
+            None if r.messages == 0 => Some(format!("nothing on {} in {window_s:.0} s", r.topic)),
+            None => Some(format!("only {} message on {} in {window_s:.0} s", r.messages, r.topic)),
+        })
+        .collect();
+    if bad.is_empty() {
+        return Check::new(name, Outcome::Pass, detail);
+    }
+    Check::new(
+        name,
+        Outcome::fail(
+            bad.join("; "),
+            format!(
+                "on the Jetson: `systemctl status {unit}` and `journalctl -u {unit} -n 50`; `sudo systemctl restart {unit}`"
+            ),
+        ),
+        detail,
+    )
+}
