@@ -537,3 +537,218 @@ pub fn topic_rates(
         detail,
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::doctor::rates::TopicRate;
+
+    fn why(c: &Check) -> String {
+        match &c.outcome {
+            Outcome::Fail { why, .. } => why.clone(),
+            Outcome::Skip { why } => format!("skip: {why}"),
+            Outcome::Pass => "pass".into(),
+        }
+    }
+
+    fn engine_ctx(key: &str) -> EngineContext {
+        EngineContext {
+            json: Some(format!(
+                r#"{{"key":"{key}","model_sha256":"ab","tensorrt":"10.3.0","l4t":"36.4.3","gpu":"Orin (nvgpu)","precision":"fp16","input":[640,384],"workspace_mib":1024}}"#
+            )),
+            folder: Some(format!("/opt/pepper-kit/engines/{}", &key[..16])),
+            tensorrt_package: Some("10.3.0.30-1+cuda12.5".into()),
+            l4t: "36.4.3".into(),
+            model: "NVIDIA Jetson Orin Nano Engineering Reference Developer Kit Super".into(),
+            deployed_model_sha256: vec!["ab".into()],
+        }
+    }
+
+    fn hand_key() -> String {
+        // The canonical text, hashed by coreutils (not by the code under test).
+        let canonical = r#"{"gpu":"Orin (nvgpu)","input":[640,384],"l4t":"36.4.3","model_sha256":"ab","precision":"fp16","tensorrt":"10.3.0"}"#;
+        let out = std::process::Command::new("sh")
+            .args(["-c", "printf '%s' \"$1\" | sha256sum", "sh", canonical])
+            .output()
+            .expect("sha256sum runs");
+        String::from_utf8(out.stdout).unwrap().split_whitespace().next().unwrap().to_string()
+    }
+
+    #[test]
+    fn an_engine_matching_the_device_passes_and_each_mismatch_is_named() {
+        let key = hand_key();
+        let ok = engine(&engine_ctx(&key));
+        assert!(ok.outcome.is_pass(), "{ok:?}");
+        type Spoil = fn(&mut EngineContext);
+        let cases: [(&str, Spoil); 7] = [
+            ("TensorRT 10.3.0, the device has 8.5.2", |c| c.tensorrt_package = Some("8.5.2.2-1+cuda11.4".into())),
+            ("no TensorRT package", |c| c.tensorrt_package = None),
+            ("the device runs 36.4.4", |c| c.l4t = "36.4.4".into()),
+            ("the device is a NVIDIA Jetson Xavier", |c| c.model = "NVIDIA Jetson Xavier NX".into()),
+            ("the deployed model is cd", |c| c.deployed_model_sha256 = vec!["cd".into()]),
+            ("engines/active points to 0000000000000000", |c| {
+                c.folder = Some("/opt/pepper-kit/engines/0000000000000000".into())
+            }),
+            ("not the hash of its fields", |c| {
+                c.json = Some(c.json.as_ref().unwrap().replace("\"fp16\"", "\"int8\""))
+            }),
+        ];
+        for (says, spoil) in cases {
+            let mut c = engine_ctx(&key);
+            spoil(&mut c);
+            let got = engine(&c);
+            assert!(got.outcome.is_fail() && why(&got).contains(says), "{says}: {got:?}");
+            if let Outcome::Fail { fix, .. } = &got.outcome {
+                assert!(fix.contains("pepper-kit model build"));
+            }
+        }
+        let mut missing = engine_ctx(&key);
+        missing.json = None;
+        assert!(why(&engine(&missing)).contains("engine.json is missing"));
+        missing.json = Some("{\"key\": 1}".into());
+        assert!(why(&engine(&missing)).contains("not an engine set's metadata"));
+        // Without a deployed release the model is not compared, and the detail says so.
+        let mut none = engine_ctx(&key);
+        none.deployed_model_sha256.clear();
+        let c = engine(&none);
+        assert!(c.outcome.is_pass() && c.detail.contains("the model is not compared"), "{c:?}");
+    }
+
+    #[test]
+    fn tensorrt_releases_come_from_package_versions() {
+        assert_eq!(tensorrt_release("10.3.0.30-1+cuda12.5"), "10.3.0");
+        assert_eq!(tensorrt_release("8.5.2.2-1+cuda11.4"), "8.5.2");
+        assert_eq!(tensorrt_release("8.6.2"), "8.6.2");
+        assert_eq!(gpu_family("NVIDIA Jetson Orin Nano Developer Kit"), Some("Orin"));
+        assert_eq!(gpu_family("Raspberry Pi 5"), None);
+    }
+
+    const STATUS: &str = r#"{"version": "0.1.0", "pid": 7, "started_unix": 900.0, "updated_unix": 1000.0,
+        "input_hz": 30.0, "processed_hz": 29.0, "frames_in": 10, "frames_processed": 9, "drops": 1,
+        "people": 0, "provider": "TensorRT", "last_error": "camera_info late"}"#;
+
+    #[test]
+    fn the_status_file_must_be_fresh_and_keep_up_with_the_camera() {
+        let ok = status_file(Some(STATUS), 1002.0, true);
+        assert!(ok.outcome.is_pass(), "{ok:?}");
+        assert!(ok.detail.contains("last error: camera_info late") && ok.detail.contains("updated 2.0 s ago"));
+        // 5 s is the limit (written every second); 6 s is stale.
+        assert!(status_file(Some(STATUS), 1005.0, true).outcome.is_pass());
+        assert!(why(&status_file(Some(STATUS), 1006.0, true)).contains("last written 6 s ago"));
+        let slow = STATUS.replace("\"processed_hz\": 29.0", "\"processed_hz\": 24.9");
+        assert!(why(&status_file(Some(&slow), 1001.0, true)).contains("processing 24.9 Hz, below 25 Hz"));
+        let cpu = slow.replace("TensorRT", "CPU");
+        match status_file(Some(&cpu), 1001.0, true).outcome {
+            Outcome::Fail { fix, .. } => assert!(fix.contains("runs on CPU, not TensorRT"), "{fix}"),
+            o => panic!("{o:?}"),
+        }
+        assert!(status_file(Some(&STATUS.replace("29.0", "25.0")), 1001.0, true).outcome.is_pass());
+        assert!(why(&status_file(None, 1001.0, true)).contains("status.json is missing"));
+        assert!(why(&status_file(Some("{"), 1001.0, true)).contains("not the runtime's status JSON"));
+        assert!(why(&status_file(None, 1001.0, false)).starts_with("skip: pepper-kit.service is not running"));
+        assert!(service("active").outcome.is_pass());
+        assert!(why(&service("inactive")).contains("pepper-kit.service is inactive"));
+        assert!(why(&service("")).contains("is unknown"));
+    }
+
+    #[test]
+    fn naoqi_needs_its_port_and_a_login_on_2_8_and_later() {
+        let conf = |port: u16| format!("# comment\nNAOQI_IP=192.168.100.1\nNAOQI_PORT={port}\nNETWORK_INTERFACE=eth0\n");
+        assert!(naoqi(Some(&conf(9503)), true, Some(Ok(()))).outcome.is_pass());
+        assert!(naoqi(Some(&conf(9559)), false, Some(Ok(()))).outcome.is_pass(), "2.5 needs no login");
+        assert!(why(&naoqi(Some(&conf(9503)), false, Some(Ok(())))).contains("needs a login"));
+        let refused = naoqi(Some(&conf(9559)), false, Some(Err("Connection refused".into())));
+        match &refused.outcome {
+            Outcome::Fail { why, fix } => {
+                assert!(why.contains("192.168.100.1:9559 is not reachable"), "{why}");
+                assert!(fix.contains("nao_port:=9503"), "{fix}");
+            }
+            o => panic!("{o:?}"),
+        }
+        let timeout = naoqi(Some(&conf(9503)), true, Some(Err("no answer within 5 s".into())));
+        match timeout.outcome {
+            Outcome::Fail { fix, .. } => assert!(fix.contains("Ethernet link"), "{fix}"),
+            o => panic!("{o:?}"),
+        }
+        assert!(why(&naoqi(None, true, None)).contains("naoqi.conf is missing"));
+        assert!(why(&naoqi(Some("NAOQI_IP=pepper.local\nNAOQI_PORT=9503\n"), true, None)).contains("not an IP address"));
+        assert!(why(&naoqi(Some("NAOQI_IP=10.0.0.2\nNAOQI_PORT=99999\n"), true, None)).contains("not a port"));
+    }
+
+    #[test]
+    fn extrinsics_within_what_the_mount_and_the_head_allow() {
+        let yaml = |rpy: &str| format!("parent: base_link\nchild: camera_link\ntranslation: [0.05, 0.0, 1.25]\nrotation_rpy_deg: [{rpy}]\n");
+        let ok = calibration(Some(&yaml("0.0, 10.0, 0.0")));
+        assert!(ok.outcome.is_pass(), "{ok:?}");
+        assert!(ok.detail.contains("pitch 10.0") && ok.detail.contains("issue 12"), "{}", ok.detail);
+        assert!(calibration(Some(&yaml("2.9, 0.0, 0.0"))).outcome.is_pass());
+        assert!(why(&calibration(Some(&yaml("3.2, 0.0, 0.0")))).contains("roll 3.2 deg"));
+        // HeadPitch reaches 36.5 deg down (0.637045 rad) and 40.5 up: 3 deg beyond either is refused.
+        assert!(calibration(Some(&yaml("0.0, 39.0, 0.0"))).outcome.is_pass());
+        assert!(why(&calibration(Some(&yaml("0.0, 40.0, 0.0")))).contains("pitch 40.0 deg"));
+        assert!(why(&calibration(Some(&yaml("0.0, -44.0, 0.0")))).contains("pitch -44.0 deg"));
+        assert!(why(&calibration(Some(&yaml("0.0, 0.0, 125.0")))).contains("yaw 125.0 deg"));
+        assert!(why(&calibration(Some(&yaml("0.0, 0.0, 0.0").replace("base_link", "odom")))).contains("parent frame is odom"));
+        assert!(why(&calibration(Some("translation: [1, 2]"))).contains("malformed extrinsics"));
+        assert!(why(&calibration(None)).contains("extrinsics.yaml is missing"));
+    }
+
+    #[test]
+    fn topic_rates_fail_naming_the_publishing_service() {
+        let r = |topic: &str, messages: u64, hz: Option<f64>| TopicRate { topic: topic.into(), messages, hz };
+        assert!(topic_rates("joint-states", &[r("/joint_states", 45, Some(15.0))], 10.0, "naoqi-driver.service", 3.0).outcome.is_pass());
+        let slow = topic_rates("joint-states", &[r("/joint_states", 20, Some(6.5))], 10.0, "naoqi-driver.service", 3.0);
+        match slow.outcome {
+            Outcome::Fail { why, fix } => {
+                assert!(why.contains("/joint_states is at 6.5 Hz, below 10 Hz"), "{why}");
+                assert!(fix.contains("systemctl status naoqi-driver.service"), "{fix}");
+            }
+            o => panic!("{o:?}"),
+        }
+        let cams = [r("/a", 90, Some(30.0)), r("/b", 0, None)];
+        assert_eq!(why(&topic_rates("camera-topics", &cams, 25.0, "realsense-camera.service", 3.0)), "nothing on /b in 3 s");
+        assert!(why(&topic_rates("t", &[r("/c", 1, None)], 25.0, "x", 3.0)).contains("only 1 message"));
+        assert!(ros_master("http://j:11311", &Ok(())).outcome.is_pass());
+        assert!(why(&ros_master("http://j:11311", &Err("refused".into()))).contains("http://j:11311 does not answer"));
+    }
+
+    #[test]
+    fn ssh_errors_are_refusals_or_an_unreachable_host() {
+        let refused = Error::runtime("root@j:22", "WARNING: the host key has CHANGED (ssh-ed25519 SHA256:x ...)");
+        assert_eq!(ssh_failure(&refused), SshFailure::Refused);
+        assert_eq!(ssh_failure(&Error::runtime("j", "authentication failed (tried key k)")), SshFailure::Refused);
+        assert_eq!(ssh_failure(&Error::runtime("j", "cannot connect: Connection refused")), SshFailure::Unreachable);
+        assert_eq!(ssh_failure(&Error::runtime("j", "cannot resolve nohost: failed")), SshFailure::Unreachable);
+        let c = ssh_error(&refused.with_hint("ssh-keygen -R"));
+        assert_eq!(c.outcome, Outcome::fail("root@j:22: WARNING: the host key has CHANGED (ssh-ed25519 SHA256:x ...)", "ssh-keygen -R"));
+    }
+
+    #[test]
+    fn qspi_firmware_older_than_the_release_fails_with_nvidias_route() {
+        use crate::remote::facts::{JetsonFacts, parse_qspi_firmware};
+        let facts = |l4t: &str, fw: &str| Facts {
+            jetson: Some(JetsonFacts {
+                l4t: l4t.into(),
+                jetpack: crate::remote::facts::jetpack_of(l4t),
+                qspi_firmware: parse_qspi_firmware(fw),
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        assert!(qspi_firmware(&facts("36.4.3", "36.4.3-gcid-38968081")).outcome.is_pass());
+        assert!(qspi_firmware(&facts("35.5.0", "5.0-35550185")).outcome.is_pass());
+        match qspi_firmware(&facts("36.4.3", "5.0-35550185")).outcome {
+            Outcome::Fail { why, fix } => {
+                assert!(why.contains("5.0-35550185 is older than JetPack 6 needs"), "{why}");
+                assert_eq!(fix, QSPI_UPDATE_ADVICE);
+            }
+            o => panic!("{o:?}"),
+        }
+        let pending = qspi_firmware(&facts("36.4.3", "36.3.0-gcid-1"));
+        assert!(pending.outcome.is_pass() && pending.detail.contains("capsule update may be pending"));
+        assert!(why(&qspi_firmware(&facts("36.4.3", "Not Specified"))).contains("bios_version is missing"));
+        assert!(l4t(&facts("36.4.3", "")).outcome.is_pass());
+        assert!(why(&l4t(&facts("32.7.4", ""))).contains("not a JetPack 5 (R35) or JetPack 6 (R36)"));
+        assert!(why(&l4t(&Facts { target: "pc".into(), ..Default::default() })).contains("pc is not a Jetson"));
+    }
+}

@@ -11,6 +11,7 @@ mod cad;
 mod catkin;
 mod common;
 mod detect;
+mod doctor;
 mod flash;
 mod jetson_sim;
 mod kit;

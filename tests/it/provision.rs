@@ -64,7 +64,7 @@ fn initial_mode(jp: JetPack) -> &'static str {
     }
 }
 
-fn provision(s: &Sshd, extra: &[&str]) -> Output {
+pub fn provision(s: &Sshd, extra: &[&str]) -> Output {
     if s.path("opt/jetson-sim").exists() && !s.sim_state("session-dev").exists() {
         s.over_usb();
     }

@@ -1,6 +1,6 @@
 //! A real OpenSSH server on 127.0.0.1 for the tests: its own host key, authorized_keys and a
 //! free port, from a temporary folder; optionally in its own mount and UTS namespace where a
-//! simulated Jetson (tests/jetson-sim) replaces /etc, /opt, /root, /sys/firmware, /sys/bus, /sys/class and
+//! simulated Jetson (tests/jetson-sim) replaces /etc, /opt, /root, /run, /sys/firmware, /sys/bus, /sys/class and
 //! /usr/local/sbin, so the code under test reads the real paths and runs the real tool names.
 
 use std::net::TcpStream;
@@ -74,7 +74,7 @@ impl Sshd {
             make_jetson(d, jetpack);
             let mounts = format!(
                 "set -e\nD={d}\nmount --bind $D/etc /etc\nmount --bind $D/opt /opt\nmount --bind $D/roothome /root\n\
-                 mount --bind $D/sbin /usr/local/sbin\nmount --bind $D/sbin /usr/local/bin\nmount --bind $D/home /home\nmount --bind $D/firmware /sys/firmware\nmount --bind $D/sysbus /sys/bus\nmount --bind $D/sysclass /sys/class\nmount --bind $D/keyrings /usr/share/keyrings\n{sshd}\n",
+                 mount --bind $D/sbin /usr/local/sbin\nmount --bind $D/sbin /usr/local/bin\nmount --bind $D/home /home\nmount --bind $D/firmware /sys/firmware\nmount --bind $D/sysbus /sys/bus\nmount --bind $D/sysclass /sys/class\nmount --bind $D/keyrings /usr/share/keyrings\nmount --bind $D/run /run\n{sshd}\n",
                 d = d.display()
             );
             std::fs::write(d.join("ns.sh"), mounts).unwrap();
@@ -134,6 +134,11 @@ impl Sshd {
             known_hosts.to_str().unwrap(),
         ];
         v.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// The runtime's status file as the simulated Jetson sees it (`/run/pepper-kit/status.json`).
+    pub fn status_file(&self) -> PathBuf {
+        self.path("run/pepper-kit/status.json")
     }
 
     /// A file of the simulated Jetson's state (`/opt/jetson-sim/NAME` inside).
@@ -236,6 +241,10 @@ fn make_jetson(d: &Path, jetpack: JetPack) {
     set_qspi_firmware(d, rel.bios_version);
     set_vdd_in(d, 19008, 420, false, false);
     std::fs::create_dir_all(d.join("roothome")).unwrap();
+    // The Jetson's own /run (the runtime's status file goes there), with what sshd and sudo need.
+    for dir in ["run/sshd", "run/lock", "run/sudo"] {
+        std::fs::create_dir_all(d.join(dir)).unwrap();
+    }
     add_users(d);
     let state = d.join("opt/jetson-sim");
     std::fs::create_dir_all(&state).unwrap();
