@@ -589,9 +589,7 @@ mod tests {
             ("engines/active points to 0000000000000000", |c| {
                 c.folder = Some("/opt/pepper-kit/engines/0000000000000000".into())
             }),
-            ("not the hash of its fields", |c| {
-                c.json = Some(c.json.as_ref().unwrap().replace("\"fp16\"", "\"int8\""))
-            }),
+            ("not the hash of its fields", |c| c.json = Some(c.json.as_ref().unwrap().replace("\"fp16\"", "\"int8\""))),
         ];
         for (says, spoil) in cases {
             let mut c = engine_ctx(&key);
@@ -653,7 +651,8 @@ mod tests {
 
     #[test]
     fn naoqi_needs_its_port_and_a_login_on_2_8_and_later() {
-        let conf = |port: u16| format!("# comment\nNAOQI_IP=192.168.100.1\nNAOQI_PORT={port}\nNETWORK_INTERFACE=eth0\n");
+        let conf =
+            |port: u16| format!("# comment\nNAOQI_IP=192.168.100.1\nNAOQI_PORT={port}\nNETWORK_INTERFACE=eth0\n");
         assert!(naoqi(Some(&conf(9503)), true, Some(Ok(()))).outcome.is_pass());
         assert!(naoqi(Some(&conf(9559)), false, Some(Ok(()))).outcome.is_pass(), "2.5 needs no login");
         assert!(why(&naoqi(Some(&conf(9503)), false, Some(Ok(())))).contains("needs a login"));
@@ -671,13 +670,19 @@ mod tests {
             o => panic!("{o:?}"),
         }
         assert!(why(&naoqi(None, true, None)).contains("naoqi.conf is missing"));
-        assert!(why(&naoqi(Some("NAOQI_IP=pepper.local\nNAOQI_PORT=9503\n"), true, None)).contains("not an IP address"));
+        assert!(
+            why(&naoqi(Some("NAOQI_IP=pepper.local\nNAOQI_PORT=9503\n"), true, None)).contains("not an IP address")
+        );
         assert!(why(&naoqi(Some("NAOQI_IP=10.0.0.2\nNAOQI_PORT=99999\n"), true, None)).contains("not a port"));
     }
 
     #[test]
     fn extrinsics_within_what_the_mount_and_the_head_allow() {
-        let yaml = |rpy: &str| format!("parent: base_link\nchild: camera_link\ntranslation: [0.05, 0.0, 1.25]\nrotation_rpy_deg: [{rpy}]\n");
+        let yaml = |rpy: &str| {
+            format!(
+                "parent: base_link\nchild: camera_link\ntranslation: [0.05, 0.0, 1.25]\nrotation_rpy_deg: [{rpy}]\n"
+            )
+        };
         let ok = calibration(Some(&yaml("0.0, 10.0, 0.0")));
         assert!(ok.outcome.is_pass(), "{ok:?}");
         assert!(ok.detail.contains("pitch 10.0") && ok.detail.contains("issue 12"), "{}", ok.detail);
@@ -688,7 +693,10 @@ mod tests {
         assert!(why(&calibration(Some(&yaml("0.0, 40.0, 0.0")))).contains("pitch 40.0 deg"));
         assert!(why(&calibration(Some(&yaml("0.0, -44.0, 0.0")))).contains("pitch -44.0 deg"));
         assert!(why(&calibration(Some(&yaml("0.0, 0.0, 125.0")))).contains("yaw 125.0 deg"));
-        assert!(why(&calibration(Some(&yaml("0.0, 0.0, 0.0").replace("base_link", "odom")))).contains("parent frame is odom"));
+        assert!(
+            why(&calibration(Some(&yaml("0.0, 0.0, 0.0").replace("base_link", "odom"))))
+                .contains("parent frame is odom")
+        );
         assert!(why(&calibration(Some("translation: [1, 2]"))).contains("malformed extrinsics"));
         assert!(why(&calibration(None)).contains("extrinsics.yaml is missing"));
     }
@@ -696,7 +704,11 @@ mod tests {
     #[test]
     fn topic_rates_fail_naming_the_publishing_service() {
         let r = |topic: &str, messages: u64, hz: Option<f64>| TopicRate { topic: topic.into(), messages, hz };
-        assert!(topic_rates("joint-states", &[r("/joint_states", 45, Some(15.0))], 10.0, "naoqi-driver.service", 3.0).outcome.is_pass());
+        assert!(
+            topic_rates("joint-states", &[r("/joint_states", 45, Some(15.0))], 10.0, "naoqi-driver.service", 3.0)
+                .outcome
+                .is_pass()
+        );
         let slow = topic_rates("joint-states", &[r("/joint_states", 20, Some(6.5))], 10.0, "naoqi-driver.service", 3.0);
         match slow.outcome {
             Outcome::Fail { why, fix } => {
@@ -706,7 +718,10 @@ mod tests {
             o => panic!("{o:?}"),
         }
         let cams = [r("/a", 90, Some(30.0)), r("/b", 0, None)];
-        assert_eq!(why(&topic_rates("camera-topics", &cams, 25.0, "realsense-camera.service", 3.0)), "nothing on /b in 3 s");
+        assert_eq!(
+            why(&topic_rates("camera-topics", &cams, 25.0, "realsense-camera.service", 3.0)),
+            "nothing on /b in 3 s"
+        );
         assert!(why(&topic_rates("t", &[r("/c", 1, None)], 25.0, "x", 3.0)).contains("only 1 message"));
         assert!(ros_master("http://j:11311", &Ok(())).outcome.is_pass());
         assert!(why(&ros_master("http://j:11311", &Err("refused".into()))).contains("http://j:11311 does not answer"));
@@ -720,7 +735,10 @@ mod tests {
         assert_eq!(ssh_failure(&Error::runtime("j", "cannot connect: Connection refused")), SshFailure::Unreachable);
         assert_eq!(ssh_failure(&Error::runtime("j", "cannot resolve nohost: failed")), SshFailure::Unreachable);
         let c = ssh_error(&refused.with_hint("ssh-keygen -R"));
-        assert_eq!(c.outcome, Outcome::fail("root@j:22: WARNING: the host key has CHANGED (ssh-ed25519 SHA256:x ...)", "ssh-keygen -R"));
+        assert_eq!(
+            c.outcome,
+            Outcome::fail("root@j:22: WARNING: the host key has CHANGED (ssh-ed25519 SHA256:x ...)", "ssh-keygen -R")
+        );
     }
 
     #[test]

@@ -211,8 +211,11 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     assert_eq!(code(&o), 0, "provision: {}\n{}", stdout(&o), stderr(&o));
     deploy_and_build_engine(&s, jp);
     std::fs::create_dir_all(s.path("opt/pepper-kit/calibration")).unwrap();
-    std::fs::copy(root().join("calibration/example-extrinsics.yaml"), s.path("opt/pepper-kit/calibration/extrinsics.yaml"))
-        .unwrap();
+    std::fs::copy(
+        root().join("calibration/example-extrinsics.yaml"),
+        s.path("opt/pepper-kit/calibration/extrinsics.yaml"),
+    )
+    .unwrap();
     std::fs::create_dir_all(s.sim_state("active")).unwrap();
     std::fs::write(s.sim_state("active/pepper-kit.service"), "active\n").unwrap();
     let naoqi = TcpListener::bind("127.0.0.1:0").unwrap();
@@ -270,7 +273,10 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     drop(status);
     write_status(&s.status_file(), now() - 60.0);
     let c = only_fails(&doctor(&s, &master, &kh), "status-file", "journalctl -u pepper-kit.service");
-    assert!(c["why"].as_str().unwrap().contains("last written 60 s ago"), "{c}");
+    // Written 60 s before the doctor started; it reads the device's clock a few seconds later.
+    let ago: f64 =
+        c["why"].as_str().unwrap().split("last written ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+    assert!((60.0..75.0).contains(&ago), "{c}");
     status = LiveStatus::start(&s.status_file());
 
     // NAOqi's port closed: refused, with the 2.8+ port advice.
@@ -291,12 +297,14 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
 
     // A changed host key: the ssh check fails (exit 1, not 3), everything else is skipped.
     let other = s.path("other_key");
-    let keygen = Command::new("ssh-keygen").args(["-q", "-t", "ed25519", "-N", ""]).arg("-f").arg(&other).output().unwrap();
+    let keygen =
+        Command::new("ssh-keygen").args(["-q", "-t", "ed25519", "-N", ""]).arg("-f").arg(&other).output().unwrap();
     assert!(keygen.status.success());
     let key = std::fs::read_to_string(s.path("other_key.pub")).unwrap();
     let mut it = key.split_whitespace();
     let changed = s.path("changed_known_hosts");
-    std::fs::write(&changed, format!("[127.0.0.1]:{} {} {}\n", s.port, it.next().unwrap(), it.next().unwrap())).unwrap();
+    std::fs::write(&changed, format!("[127.0.0.1]:{} {} {}\n", s.port, it.next().unwrap(), it.next().unwrap()))
+        .unwrap();
     let o = doctor(&s, &master, &changed);
     let c = only_fails(&o, "ssh", "ssh-keygen");
     assert!(c["why"].as_str().unwrap().contains("CHANGED"), "{c}");
