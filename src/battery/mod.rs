@@ -10,6 +10,7 @@
 //! meets the requirement only when its worst case lasts: the worst case is what a technician
 //! meets with an old pack on a warm day.
 
+pub mod load;
 pub mod measure;
 pub mod plot;
 pub mod sampler;

@@ -10,6 +10,7 @@ use clap::{Args, Subcommand};
 use super::Output;
 use super::connect::ConnectArgs;
 use super::kit_cmd::KitArgs;
+use crate::battery::load;
 use crate::battery::measure::{self, Prediction, Stats};
 use crate::config::Settings;
 use crate::error::{Error, Result};
@@ -46,6 +47,10 @@ pub struct MeasureArgs {
     /// Exit 1 when the worst case does not last the requirement plus the margin.
     #[arg(long)]
     pub check: bool,
+    /// Require the perception runtime to be running and processing all through the sampling
+    /// (its status file read before and after), and report its rate next to the power.
+    #[arg(long)]
+    pub under_load: bool,
     /// Also draw the power trace and the predicted discharge into this SVG file.
     #[arg(long, value_name = "FILE.svg")]
     pub plot: Option<PathBuf>,
@@ -145,15 +150,37 @@ fn verdict(b: &crate::battery::Budget) -> String {
     )
 }
 
-/// The samples of a tegrastats log or of the Jetson's INA3221, and where they came from.
-fn samples(args: &MeasureArgs, settings: &Settings, out: &Output) -> Result<(Vec<measure::Sample>, String)> {
+/// The runtime's status now, fresh by the device's clock; refused (with the fix) otherwise.
+fn runtime_status(t: &mut dyn crate::remote::Target) -> Result<crate::doctor::status::RuntimeStatus> {
+    use crate::doctor::status::{SERVICE, STATUS_PATH};
+    let refuse = |why: String| Error::runtime("battery measure --under-load", why).with_hint(load::start_hint());
+    let state = t.run(&["systemctl", "is-active", SERVICE])?.stdout_str();
+    if state != "active" {
+        return Err(refuse(format!("{SERVICE} is {}", if state.is_empty() { "unknown" } else { &state })));
+    }
+    let text = t.read_text(STATUS_PATH)?;
+    let now = t.run(&["date", "+%s.%N"])?.stdout_str().parse::<f64>().unwrap_or(f64::NAN);
+    load::fresh(text.as_deref(), now).map_err(refuse)
+}
+
+/// The samples of a tegrastats log or of the Jetson's INA3221, where they came from, and the
+/// runtime's load during the sampling (`--under-load`).
+fn samples(
+    args: &MeasureArgs,
+    settings: &Settings,
+    out: &Output,
+) -> Result<(Vec<measure::Sample>, String, Option<load::Load>)> {
+    if args.under_load && args.tegrastats.is_some() {
+        return Err(Error::usage("--under-load samples a Jetson; a tegrastats log does not say what ran")
+            .with_hint("give --host instead of --tegrastats"));
+    }
     if let Some(path) = &args.tegrastats {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let (s, skipped) = measure::parse_tegrastats(&text, args.interval_ms as f64 / 1000.0);
         if skipped > 0 {
             eprintln!("warning: {skipped} line(s) of {} have no VDD_IN or POM_5V_IN field", path.display());
         }
-        return Ok((s, format!("tegrastats log {}", path.display())));
+        return Ok((s, format!("tegrastats log {}", path.display()), None));
     }
     if args.connect.hosts.len() != 1 {
         return Err(
@@ -166,6 +193,7 @@ fn samples(args: &MeasureArgs, settings: &Settings, out: &Output) -> Result<(Vec
     let (name, connect) = args.connect.targets(settings)?.remove(0);
     let mut t = connect()?;
     let (dir, ch) = crate::battery::sampler::locate(t.as_mut())?;
+    let before = if args.under_load { Some(runtime_status(t.as_mut())?) } else { None };
     let count = (args.seconds as f64 * args.rate_hz).round().max(2.0) as u32;
     if !out.json {
         eprintln!(
@@ -177,19 +205,36 @@ fn samples(args: &MeasureArgs, settings: &Settings, out: &Output) -> Result<(Vec
     }
     let period = Duration::from_secs_f64(1.0 / args.rate_hz);
     let text = crate::battery::sampler::sample(t.as_mut(), &dir, ch, count, period, &mut |_| {})?;
-    Ok((measure::parse_sampler(&text), format!("{name}: {dir} channel {ch}")))
+    let load = match before {
+        Some(before) => {
+            let after = runtime_status(t.as_mut())?;
+            let l = load::between(&before, &after).map_err(|why| {
+                Error::runtime("battery measure --under-load", format!("{why}: the power was not measured under load"))
+                    .with_hint(load::start_hint())
+            })?;
+            Some(l)
+        }
+        None => None,
+    };
+    Ok((measure::parse_sampler(&text), format!("{name}: {dir} channel {ch}"), load))
 }
 
 fn measure_cmd(args: MeasureArgs, settings: &Settings, out: &Output) -> Result<()> {
     let (kit, _) = args.kit.load()?;
-    let (samples, source) = samples(&args, settings, out)?;
+    let (samples, source, load) = samples(&args, settings, out)?;
     let Some(stats) = measure::summarise(&samples) else {
         return Err(Error::usage(format!("no power samples in {source}"))
             .with_hint("a tegrastats log needs VDD_IN (or POM_5V_IN) fields"));
     };
     let p = measure::predict(&kit, &stats, args.margin_min);
-    out.record(&serde_json::json!({"event": "battery_measure", "source": source, "stats": stats, "prediction": p}));
+    out.record(&serde_json::json!({"event": "battery_measure", "source": source, "stats": stats, "prediction": p, "load": load}));
     out.text(measure_text(&source, &stats, &p));
+    if let Some(l) = &load {
+        out.text(format!(
+            "under load: pepper-kit run on {} processed {} frames in {:.1} s ({:.1} Hz; it reported {:.1} Hz before, {:.1} Hz after)",
+            l.provider, l.frames, l.seconds, l.counted_hz, l.processed_hz_before, l.processed_hz_after
+        ));
+    }
     if let Some(path) = &args.plot {
         if path.extension().and_then(|e| e.to_str()) != Some("svg") {
             return Err(Error::usage(format!("--plot {}: only SVG is drawn", path.display()))

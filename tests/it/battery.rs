@@ -223,3 +223,56 @@ fn the_jetsons_ina3221_is_sampled_in_one_command_and_its_alerts_and_sag_are_repo
     assert_ne!(code, 0);
     assert!(err.contains("no INA3221 channel labelled VDD_IN") && err.contains("--tegrastats"), "{err}");
 }
+
+/// `--under-load`: the runtime's status file read before and after the sampling (the rate
+/// counted from its frames, 29.6 a second as the simulated runtime writes them); a stopped
+/// service, no status file or one that stops being written are refused with the fix.
+#[test]
+fn under_load_needs_the_runtime_processing_and_reports_its_rate() {
+    use super::doctor::{LiveStatus, PROCESSED_HZ, now, write_status};
+    use super::sshd::Sshd;
+    let s = Sshd::jetson();
+    let mut args: Vec<String> = ["--seconds", "2", "--rate-hz", "10", "--under-load"].map(String::from).to_vec();
+    args.extend(s.flags(&s.trusted_known_hosts()));
+
+    // The service is not running.
+    let (_, code, err) = measure(&args);
+    assert_eq!(code, 3, "{err}");
+    assert!(
+        err.contains("pepper-kit.service is inactive") && err.contains("sudo systemctl start pepper-kit.service"),
+        "{err}"
+    );
+
+    // Running, but no status file.
+    std::fs::create_dir_all(s.sim_state("active")).unwrap();
+    std::fs::write(s.sim_state("active/pepper-kit.service"), "active\n").unwrap();
+    let (_, code, err) = measure(&args);
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("/run/pepper-kit/status.json is missing"), "{err}");
+
+    // Processing: the load is recorded next to the power.
+    let live = LiveStatus::start(&s.status_file());
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    let (v, code, err) = measure(&args);
+    assert_eq!(code, 0, "{err}");
+    let load = &v["load"];
+    assert_eq!(load["provider"], "TensorRT", "{v}");
+    let hz = load["counted_hz"].as_f64().unwrap();
+    // Frames rounded at each write: within a frame over the >= 2 s between the readings.
+    assert!((hz - PROCESSED_HZ).abs() < 1.0, "{load}");
+    assert!(load["seconds"].as_f64().unwrap() >= 1.5, "{load}");
+    near(&v["stats"]["mean_w"], 7.98336, 1e-9);
+    drop(live);
+
+    // The runtime stops writing: a stale file is refused before sampling.
+    write_status(&s.status_file(), now() - 400.0, now() - 30.0);
+    let (_, code, err) = measure(&args);
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("was last written 3") && err.contains("the runtime is not running"), "{err}");
+
+    // Without --under-load nothing of the runtime is asked for, and no load is reported.
+    let plain: Vec<String> = args.iter().filter(|a| *a != "--under-load").cloned().collect();
+    let (v, code, err) = measure(&plain);
+    assert_eq!(code, 0, "{err}");
+    assert!(v["load"].is_null(), "{v}");
+}

@@ -46,17 +46,22 @@ fn publish(master: &Master) -> Publishers {
     Publishers(v)
 }
 
-fn now() -> f64 {
+pub fn now() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_secs_f64()
 }
 
-/// The runtime's status file as `pepper-kit run` writes it (temp + rename), `updated_unix` set.
-fn write_status(path: &Path, updated_unix: f64) {
+/// The runtime's processed rate in the statuses written here.
+pub const PROCESSED_HZ: f64 = 29.6;
+
+/// The runtime's status file as `pepper-kit run` writes it (temp + rename): started at
+/// `started_unix`, written at `updated_unix`, having processed [`PROCESSED_HZ`] frames a second since.
+pub fn write_status(path: &Path, started_unix: f64, updated_unix: f64) {
+    let frames = ((updated_unix - started_unix) * PROCESSED_HZ).round() as u64;
     let text = format!(
-        r#"{{"version": "0.1.0", "pid": 4321, "started_unix": {:.3}, "updated_unix": {updated_unix:.3}, "input_hz": 30.0,
-            "processed_hz": 29.6, "frames_in": 9000, "frames_processed": 8880, "drops": 120, "people": 1,
+        r#"{{"version": "0.1.0", "pid": 4321, "started_unix": {started_unix:.3}, "updated_unix": {updated_unix:.3}, "input_hz": 30.0,
+            "processed_hz": {PROCESSED_HZ}, "frames_in": {}, "frames_processed": {frames}, "drops": 0, "people": 1,
             "provider": "TensorRT", "last_error": null}}"#,
-        updated_unix - 300.0
+        frames + 10
     );
     let tmp = path.with_extension("json.tmp");
     std::fs::write(&tmp, text).unwrap();
@@ -64,19 +69,20 @@ fn write_status(path: &Path, updated_unix: f64) {
 }
 
 /// A running runtime's status: rewritten every half second until dropped.
-struct LiveStatus {
+pub struct LiveStatus {
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl LiveStatus {
-    fn start(path: &Path) -> LiveStatus {
+    pub fn start(path: &Path) -> LiveStatus {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         let stop = Arc::new(AtomicBool::new(false));
         let (flag, path) = (stop.clone(), path.to_path_buf());
+        let started = now() - 300.0;
         let thread = std::thread::spawn(move || {
             while !flag.load(Ordering::Relaxed) {
-                write_status(&path, now());
+                write_status(&path, started, now());
                 std::thread::sleep(Duration::from_millis(500));
             }
         });
@@ -271,7 +277,7 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
 
     // Stale status file: the runtime stopped writing a minute ago.
     drop(status);
-    write_status(&s.status_file(), now() - 60.0);
+    write_status(&s.status_file(), now() - 400.0, now() - 60.0);
     let c = only_fails(&doctor(&s, &master, &kh), "status-file", "journalctl -u pepper-kit.service");
     // Written 60 s before the doctor started; it reads the device's clock a few seconds later.
     let ago: f64 =
