@@ -76,7 +76,12 @@ pub fn run(args: DoctorArgs, settings: &Settings, out: &Output) -> Result<()> {
     out.record(&serde_json::json!({"event": "doctor", "host": name, "passed": sum.passed, "failed": sum.failed, "skipped": sum.skipped}));
     out.text(format!("{name}: {} passed, {} failed, {} skipped", sum.passed, sum.failed, sum.skipped));
     if let Some(e) = report.unreachable {
-        return Err(e);
+        // Exit 3 whatever the kind: the kit could not be checked.
+        let hint = e.hint().unwrap_or("check the link to the Jetson and rerun").to_string();
+        return Err(match e {
+            Error::Runtime { .. } => e,
+            e => Error::runtime(format!("doctor on {name}"), e.to_string()).with_hint(hint),
+        });
     }
     if sum.failed > 0 {
         let names: Vec<&str> = report.checks.iter().filter(|c| c.outcome.is_fail()).map(|c| c.name).collect();

@@ -94,16 +94,21 @@ pub fn doctor(connect: impl FnOnce() -> Result<Box<dyn Target>>, opts: &Options)
         skip_rest(&mut checks, "not a Jetson");
         return Outcomes { checks, unreachable: None };
     }
-    let mut device = || device_checks(&mut host, &facts, opts);
-    match device() {
-        Ok(more) => checks.extend(more),
-        Err(e) => {
-            let fix = e.hint().unwrap_or("rerun; check the link").to_string();
-            skip_rest(&mut checks, &format!("reading the Jetson failed: {e} ({fix})"));
-        }
-    }
+    let device = device_checks(&mut host, &facts, opts);
     checks.extend(ros_checks(opts));
-    Outcomes { checks, unreachable: None }
+    let unreachable = match device {
+        Ok(more) => {
+            checks.extend(more);
+            None
+        }
+        // The connection was lost (or a command could not run): what is left is unknown.
+        Err(e) => {
+            skip_rest(&mut checks, &format!("reading the Jetson failed: {e}"));
+            Some(e)
+        }
+    };
+    checks.sort_by_key(|c| CHECKS.iter().position(|n| *n == c.name));
+    Outcomes { checks, unreachable }
 }
 
 /// Plans one of provision's steps (read-only: nothing is applied).
@@ -134,11 +139,14 @@ fn device_checks(host: &mut Host, facts: &Facts, opts: &Options) -> Result<Vec<C
 
     let cams: Vec<String> =
         facts.realsense.iter().map(|c| format!("{} serial {} at {} Mb/s", c.product, c.serial, c.speed_mbps)).collect();
-    checks.push(judge::from_step(
-        "camera-link",
-        plan_step(host, facts, &wanted, "realsense-link"),
-        "plug the camera into a USB 3 port with a USB 3 cable",
-        &cams.join(", "),
+    checks.push(judge::camera_link(
+        facts,
+        judge::from_step(
+            "camera-link",
+            plan_step(host, facts, &wanted, "realsense-link"),
+            "plug the camera into a USB 3 port with a USB 3 cable",
+            &cams.join(", "),
+        ),
     ));
     checks.push(judge::from_step(
         "udev-rules",

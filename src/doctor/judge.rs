@@ -124,6 +124,22 @@ pub fn from_step(name: &'static str, plan: Result<Plan>, fix: &str, pass_detail:
     }
 }
 
+/// The camera link of a running kit: provision skips a Jetson without a camera (it may be
+/// plugged in later), but a kit without one is broken.
+pub fn camera_link(f: &Facts, step: Check) -> Check {
+    if f.realsense.is_empty() {
+        return Check::new(
+            "camera-link",
+            Outcome::fail(
+                "no RealSense camera on USB",
+                "plug the D435i into one of the Jetson's USB 3 ports with a USB 3 cable (`lsusb` lists 8086:0b3a)",
+            ),
+            "",
+        );
+    }
+    step
+}
+
 /// Two step checks as one (librealsense and realsense-ros, the pinned pair): the first failure
 /// wins, else both pass (or are skipped) together.
 pub fn both(name: &'static str, a: Check, b: Check, pass_detail: &str) -> Check {
@@ -725,6 +741,16 @@ mod tests {
         assert!(why(&topic_rates("t", &[r("/c", 1, None)], 25.0, "x", 3.0)).contains("only 1 message"));
         assert!(ros_master("http://j:11311", &Ok(())).outcome.is_pass());
         assert!(why(&ros_master("http://j:11311", &Err("refused".into()))).contains("http://j:11311 does not answer"));
+    }
+
+    #[test]
+    fn a_kit_without_its_camera_fails_where_provision_would_skip() {
+        let skipped = Check::new("camera-link", Outcome::skip("no RealSense on USB"), "");
+        assert!(why(&camera_link(&Facts::default(), skipped)).contains("no RealSense camera on USB"));
+        let cam = crate::remote::facts::parse_usb("8086\t0b3a\t5000\t1\tD435i\n");
+        let f = Facts { realsense: cam, ..Default::default() };
+        let pass = Check::new("camera-link", Outcome::Pass, "D435i");
+        assert_eq!(camera_link(&f, pass.clone()), pass);
     }
 
     #[test]

@@ -252,6 +252,10 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     set_camera_speed(s.dir.path(), "480");
     let c = only_fails(&doctor(&s, &master, &kh), "camera-link", "USB 3");
     assert!(c["why"].as_str().unwrap().contains("USB 2 link (480 Mb/s)"), "{c}");
+    // No camera at all: provision would skip, the doctor fails.
+    std::fs::remove_dir_all(s.path("sysbus/usb/devices/2-1")).unwrap();
+    let c = only_fails(&doctor(&s, &master, &kh), "camera-link", "USB 3 ports");
+    assert_eq!(c["why"], "no RealSense camera on USB", "{c}");
     set_camera_speed(s.dir.path(), "5000");
 
     // Wrong power mode: 7W on JetPack 5, 25W on JetPack 6 (the kit wants 15W, mode 0 on both).
