@@ -13,8 +13,9 @@ use crate::config::Settings;
 use crate::error::{Error, Result};
 use crate::perception::frames::OutputFrame;
 use crate::ros::names::RosNames;
-use crate::ros::node::{self, NodeOptions, Status};
+use crate::ros::node::{self, NodeOptions, Reports, Status, Totals};
 use crate::ros::settings::DepthMode;
+use crate::ros::status_file::StatusWriter;
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -24,6 +25,10 @@ pub struct RunArgs {
     /// Camera extrinsics (pose of camera_link in base_link, YAML): publish people in base_link [default: ros.extrinsics].
     #[arg(long, value_name = "FILE")]
     pub extrinsics: Option<PathBuf>,
+    /// Rewrite this status file about once a second, and a last time on exit (JSON: rates,
+    /// totals, provider, last error; read by `deploy`) [default: ros.status_file, none].
+    #[arg(long, value_name = "FILE")]
+    pub status_file: Option<PathBuf>,
     /// Metres per unit of 16UC1 depth [default: lift.depth_scale, 0.001].
     #[arg(long)]
     pub depth_scale: Option<f32>,
@@ -46,6 +51,25 @@ fn summary(s: &Status) -> String {
 }
 
 pub fn run(args: RunArgs, settings: &mut Settings, out: &Output) -> Result<()> {
+    if let Some(f) = &args.status_file {
+        settings.ros.status_file = Some(f.clone());
+    }
+    let mut writer =
+        settings.ros.status_file.clone().map(|p| StatusWriter::new(&p, settings.onnxruntime.provider.to_string()));
+    let result = run_node(args, settings, out, &mut writer);
+    // A last time on exit, with what stopped the runtime.
+    if let Some(w) = writer.as_mut() {
+        if let Err(e) = w.write_final(result.as_ref().err().map(|e| e.to_string())) {
+            tracing::warn!("the status file: {e}");
+        }
+    }
+    let last = result?;
+    out.record(&serde_json::json!({ "summary": last }));
+    out.text(summary(&last));
+    Ok(())
+}
+
+fn run_node(args: RunArgs, settings: &mut Settings, out: &Output, writer: &mut Option<StatusWriter>) -> Result<Status> {
     if let Some(m) = args.depth_mode {
         settings.ros.depth_mode = m;
     }
@@ -85,6 +109,10 @@ pub fn run(args: RunArgs, settings: &mut Settings, out: &Output) -> Result<()> {
             .map_err(|e| Error::runtime("installing the signal handlers", e.to_string()))?;
     }
     let detector = args.model.detector(settings)?;
+    if let Some(w) = writer.as_mut() {
+        w.provider = detector.model.info.provider.to_string();
+        w.write(Totals::default(), None)?;
+    }
     let opts = NodeOptions {
         ros: settings.ros.clone(),
         names,
@@ -94,8 +122,14 @@ pub fn run(args: RunArgs, settings: &mut Settings, out: &Output) -> Result<()> {
         level_frame_id: settings.frame.level_frame_id.clone(),
         depth_scale: settings.lift.depth_scale,
     };
-    let last = node::run(opts, Box::new(detector), stop, &mut |s| out.record(&serde_json::json!({ "status": s })))?;
-    out.record(&serde_json::json!({ "summary": last }));
-    out.text(summary(&last));
-    Ok(())
+    let mut on_tick = |t: &Totals| {
+        if let Some(w) = writer.as_mut()
+            && let Err(e) = w.write(*t, None)
+        {
+            tracing::warn!("the status file: {e}");
+        }
+    };
+    let reports =
+        Reports { on_status: &mut |s| out.record(&serde_json::json!({ "status": s })), on_tick: &mut on_tick };
+    node::run(opts, Box::new(detector), stop, reports)
 }

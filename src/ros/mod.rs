@@ -7,6 +7,7 @@
 //! - [`publish`]: the output messages of one frame (people_det_msgs, ROS4HRI, TF, markers);
 //! - [`frame`]: one colour/depth pair through the pipeline, shared by the live node and the replay;
 //! - [`node`]: the live node (`pepper-kit run`);
+//! - [`status_file`]: the runtime's status file, read by `deploy`'s health check;
 //! - [`replay`]: the pipeline on a recorded bag (`pepper-kit perceive --bag`).
 
 pub mod frame;
@@ -18,4 +19,5 @@ pub mod node;
 pub mod publish;
 pub mod replay;
 pub mod settings;
+pub mod status_file;
 pub mod sync;

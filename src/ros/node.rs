@@ -71,6 +71,21 @@ pub struct Status {
     pub naoqi_prefix: Option<String>,
 }
 
+/// The node's running totals, for the status file (sampled about once a second).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Totals {
+    /// Colour frames received.
+    pub frames_in: u64,
+    pub frames_processed: u64,
+    /// Frames never processed (superseded, or without a partner).
+    pub drops: u64,
+    /// People tracked in the last processed frame.
+    pub people: u32,
+}
+
+/// How often [`run`] reports its [`Totals`].
+pub const TICK: Duration = Duration::from_secs(1);
+
 #[derive(Default)]
 struct Counters {
     colour: AtomicU64,
@@ -506,20 +521,29 @@ async fn check_master(nh: &NodeHandle, own_topic: &str) -> MasterState {
     }
 }
 
-/// Runs the node until `stop` is set (by SIGTERM or SIGINT in the CLI). `on_status` is called
-/// every status period; the whole run's figures are returned.
+/// What [`run`] reports while it runs.
+pub struct Reports<'a> {
+    /// Called every status period (`ros.status_period_s`).
+    pub on_status: &'a mut dyn FnMut(&Status),
+    /// Called every [`TICK`] with the running totals, from the node's main loop (so a stuck
+    /// node stops reporting).
+    pub on_tick: &'a mut dyn FnMut(&Totals),
+}
+
+/// Runs the node until `stop` is set (by SIGTERM or SIGINT in the CLI), reporting through
+/// `reports`; the whole run's figures are returned.
 pub fn run(
     opts: NodeOptions,
     detector: Box<dyn Detect>,
     stop: Arc<AtomicBool>,
-    on_status: &mut dyn FnMut(&Status),
+    reports: Reports<'_>,
 ) -> Result<Status> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .map_err(|e| Error::runtime("starting the ROS node's runtime", e.to_string()))?;
-    let result = runtime.block_on(run_async(opts, detector, stop, on_status));
+    let result = runtime.block_on(run_async(opts, detector, stop, reports));
     runtime.shutdown_timeout(Duration::from_millis(300));
     result
 }
@@ -528,8 +552,9 @@ async fn run_async(
     opts: NodeOptions,
     detector: Box<dyn Detect>,
     stop: Arc<AtomicBool>,
-    on_status: &mut dyn FnMut(&Status),
+    reports: Reports<'_>,
 ) -> Result<Status> {
+    let Reports { on_status, on_tick } = reports;
     let started = Instant::now();
     let shared = Arc::new(Shared {
         inbox: Mutex::new((Pairer::new(opts.ros.sync_slop_s, 4), Camera::default())),
@@ -627,6 +652,7 @@ async fn run_async(
     whole.start = started;
     let mut people = 0;
     let mut next_check = Instant::now() + MASTER_CHECK;
+    let mut next_tick = Instant::now();
     let mut master_lost = false;
     let mut fatal: Option<Error> = None;
     while !stopping() {
@@ -669,6 +695,15 @@ async fn run_async(
             }
             Ok(None) => break,
             Err(_) => {}
+        }
+        if Instant::now() >= next_tick {
+            next_tick = Instant::now() + TICK;
+            on_tick(&Totals {
+                frames_in: shared.counters.colour.load(Ordering::Relaxed),
+                frames_processed: whole.processed,
+                drops: shared.inbox().0.dropped,
+                people: people as u32,
+            });
         }
         if Instant::now() >= next_status {
             next_status += period;

@@ -42,6 +42,9 @@ pub struct RosSettings {
     pub extrinsics: Option<PathBuf>,
     /// Seconds between status lines (`-v`, and `--json` status records).
     pub status_period_s: f64,
+    /// The status file `run` rewrites about once a second (the systemd unit passes
+    /// `--status-file /run/pepper-kit/status.json`). Unset: none is written.
+    pub status_file: Option<PathBuf>,
     /// Say once that the camera stopped after this many seconds without a frame.
     pub camera_timeout_s: f64,
     /// Seconds between attempts to reach the ROS master.
@@ -66,6 +69,7 @@ impl Default for RosSettings {
             sync_slop_s: 0.02,
             extrinsics: None,
             status_period_s: 5.0,
+            status_file: None,
             camera_timeout_s: 2.0,
             master_retry_s: 1.0,
             marker_arrow_m: 0.5,
