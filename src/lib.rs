@@ -9,6 +9,7 @@
 //! - [`bom`], [`cad`], [`battery`]: the bill of materials, the printable parts, the battery budget;
 //! - [`flash`]: flashing the Jetson (SD-card images, the L4T BSP in recovery mode);
 //! - [`remote`]: targets (local, SSH), sudo, facts; [`provision`]: the Jetson's provisioning steps;
+//! - [`deploy`]: releases on the Jetson: upload, atomic switch, health check, rollback;
 //! - [`ros`]: the live ROS node and its messages;
 //! - [`bag`]: ROS1 bag files (format 2.0): reading, writing, `rosbag info`;
 //! - [`cli`]: the command line.
@@ -19,6 +20,7 @@ pub mod bom;
 pub mod cad;
 pub mod cli;
 pub mod config;
+pub mod deploy;
 pub mod error;
 pub mod flash;
 pub mod kit;

@@ -246,7 +246,7 @@ fn list(a: ListArgs, out: &Output) -> Result<()> {
 }
 
 /// Sets a flag on SIGINT/SIGTERM; a second signal exits at once.
-fn cancel_flag() -> Arc<AtomicBool> {
+pub(super) fn cancel_flag() -> Arc<AtomicBool> {
     let flag = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         let _ = signal_hook::flag::register_conditional_shutdown(sig, 130, flag.clone());
@@ -255,7 +255,7 @@ fn cancel_flag() -> Arc<AtomicBool> {
     flag
 }
 
-fn bar(out: &Output) -> ProgressBar {
+pub(super) fn bar(out: &Output) -> ProgressBar {
     if out.json || !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();
     }
@@ -270,7 +270,7 @@ fn bar(out: &Output) -> ProgressBar {
     pb
 }
 
-fn confirm_terminal(prompt: &str, expect: &str) -> Result<bool> {
+pub(super) fn confirm_terminal(prompt: &str, expect: &str) -> Result<bool> {
     if !std::io::stdin().is_terminal() {
         return Err(Error::usage("refusing without --yes: standard input is not a terminal, so nobody can confirm")
             .with_hint("check the device with `pepper-kit flash list-devices`, then add --yes"));

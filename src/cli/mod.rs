@@ -10,6 +10,7 @@ mod bom_cmd;
 mod cad_cmd;
 mod config_cmd;
 mod connect;
+mod deploy_cmd;
 mod detect;
 mod facts_cmd;
 mod flash_cmd;
@@ -87,6 +88,8 @@ pub enum Commands {
     Facts(facts_cmd::FactsArgs),
     /// Provision Jetsons over SSH, idempotently (--check for a dry run).
     Provision(provision_cmd::ProvisionArgs),
+    /// Deploy a release to the Jetson: upload, atomic switch, health check, rollback when unhealthy.
+    Deploy(deploy_cmd::DeployArgs),
     /// ROS1 bag files: summarise one.
     #[command(subcommand)]
     Bag(bag_cmd::BagCommand),
@@ -189,6 +192,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Commands::Flash(cmd) => flash_cmd::run(cmd, &settings, &out),
         Commands::Facts(args) => facts_cmd::run(args, &settings, &out),
         Commands::Provision(args) => provision_cmd::run(args, &settings, &out),
+        Commands::Deploy(args) => deploy_cmd::run(args, &settings, &out),
         Commands::Bag(cmd) => bag_cmd::run(cmd, &settings, &out),
     }
 }

@@ -91,6 +91,13 @@ pub trait Target: Send {
     /// Writes `data` to `path` on the target with permissions `mode`, replacing it.
     fn upload(&mut self, data: &[u8], path: &str, mode: u32) -> Result<()>;
 
+    /// As [`Target::upload`], calling `progress` with the bytes written so far.
+    fn upload_progress(&mut self, data: &[u8], path: &str, mode: u32, progress: &mut dyn FnMut(u64)) -> Result<()> {
+        self.upload(data, path, mode)?;
+        progress(data.len() as u64);
+        Ok(())
+    }
+
     /// Reads `path` on the target; `None` when it does not exist.
     fn download(&mut self, path: &str) -> Result<Option<Vec<u8>>>;
 

@@ -375,6 +375,10 @@ impl Target for SshTarget {
     }
 
     fn upload(&mut self, data: &[u8], path: &str, mode: u32) -> Result<()> {
+        self.upload_progress(data, path, mode, &mut |_| {})
+    }
+
+    fn upload_progress(&mut self, data: &[u8], path: &str, mode: u32, progress: &mut dyn FnMut(u64)) -> Result<()> {
         let what = format!("upload of {path} to {}", self.opts.display());
         let sftp = self.reconnecting(&what, |s| s.sftp())?;
         let p = Path::new(path);
@@ -382,7 +386,12 @@ impl Target for SshTarget {
         let mut f = sftp
             .open_mode(p, flags, mode as i32, ssh2::OpenType::File)
             .map_err(|e| Error::runtime(&what, format!("cannot create the file: {e}")))?;
-        f.write_all(data).map_err(|e| self.lost(&what, e))?;
+        let mut written = 0u64;
+        for chunk in data.chunks(1 << 20) {
+            f.write_all(chunk).map_err(|e| self.lost(&what, e))?;
+            written += chunk.len() as u64;
+            progress(written);
+        }
         f.fsync().ok();
         drop(f);
         // The mode given at creation is masked by the server's umask; set it exactly.

@@ -10,6 +10,7 @@ mod bom;
 mod cad;
 mod catkin;
 mod common;
+mod deploy;
 mod detect;
 mod flash;
 mod jetson_sim;

@@ -73,7 +73,7 @@ impl Sshd {
             require_tool("unshare", "util-linux");
             make_jetson(d, jetpack);
             let mounts = format!(
-                "set -e\nD={d}\nmount --bind $D/etc /etc\nmount --bind $D/opt /opt\nmount --bind $D/roothome /root\n\
+                "set -e\nD={d}\nmount --bind $D/etc /etc\nmount --bind $D/opt /opt\nmount --bind $D/run /run\nmount --bind $D/roothome /root\n\
                  mount --bind $D/sbin /usr/local/sbin\nmount --bind $D/sbin /usr/local/bin\nmount --bind $D/home /home\nmount --bind $D/firmware /sys/firmware\nmount --bind $D/sysbus /sys/bus\nmount --bind $D/sysclass /sys/class\nmount --bind $D/keyrings /usr/share/keyrings\n{sshd}\n",
                 d = d.display()
             );
@@ -136,6 +136,34 @@ impl Sshd {
         v.iter().map(|s| s.to_string()).collect()
     }
 
+    /// Cuts every SSH connection (a dropped network): kills the server's per-connection sshd
+    /// processes and their sshd children, found by parent PID; the listener stays.
+    pub fn kill_sessions(&self) {
+        let listener: i32 = std::fs::read_to_string(self.path("sshd.pid")).unwrap().trim().parse().unwrap();
+        let children = |pid: i32| -> Vec<i32> {
+            std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+                .unwrap_or_default()
+                .split_whitespace()
+                .filter_map(|p| p.parse().ok())
+                .collect()
+        };
+        let mut todo = children(listener);
+        let mut all = Vec::new();
+        while let Some(p) = todo.pop() {
+            let comm = std::fs::read_to_string(format!("/proc/{p}/comm")).unwrap_or_default();
+            if comm.trim().starts_with("sshd") {
+                todo.extend(children(p));
+                all.push(p);
+            }
+        }
+        for p in all {
+            // SAFETY: kill(2) of this test server's own session processes.
+            unsafe {
+                libc::kill(p, libc::SIGKILL);
+            }
+        }
+    }
+
     /// A file of the simulated Jetson's state (`/opt/jetson-sim/NAME` inside).
     pub fn sim_state(&self, name: &str) -> PathBuf {
         self.path("opt/jetson-sim").join(name)
@@ -146,6 +174,18 @@ impl Drop for Sshd {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+        // The simulated services' main processes outlive the sshd (they are detached, as a
+        // unit's are): stop them with their Jetson.
+        for e in std::fs::read_dir(self.sim_state("services")).into_iter().flatten().flatten() {
+            let state = std::fs::read_to_string(e.path()).unwrap_or_default();
+            let mut words = state.split_whitespace();
+            if let (Some("active" | "stopping"), Some(Ok(pid))) = (words.next(), words.next().map(str::parse::<i32>)) {
+                // SAFETY: kill(2) of a process this test's simulated systemctl started.
+                unsafe {
+                    libc::kill(pid, libc::SIGKILL);
+                }
+            }
+        }
     }
 }
 
@@ -236,6 +276,9 @@ fn make_jetson(d: &Path, jetpack: JetPack) {
     set_qspi_firmware(d, rel.bios_version);
     set_vdd_in(d, 19008, 420, false, false);
     std::fs::create_dir_all(d.join("roothome")).unwrap();
+    // The Jetson's own /run (the runtime's status file, RuntimeDirectory=), with sshd's
+    // privilege-separation folder.
+    std::fs::create_dir_all(d.join("run/sshd")).unwrap();
     add_users(d);
     let state = d.join("opt/jetson-sim");
     std::fs::create_dir_all(&state).unwrap();

@@ -146,7 +146,7 @@ fn every_shipped_unit_passes_systemd_analyze_verify() {
         .collect();
     let want: BTreeSet<String> = [
         "/usr/bin/jetson_clocks",
-        "/opt/pepper-kit/bin/pepper-kit",
+        "/opt/pepper-kit/current/bin/pepper-kit",
         ROS_WRAPPER_PATH,
         "/usr/bin/docker",
         "/usr/bin/install",
@@ -180,7 +180,7 @@ fn the_runtime_unit_runs_a_subcommand_that_exists() {
     let exec = values(&unit, "ExecStart");
     assert_eq!(exec.len(), 1, "{exec:?}");
     let mut words = exec[0].split_whitespace();
-    assert_eq!(words.next(), Some("/opt/pepper-kit/bin/pepper-kit"), "the deployed binary");
+    assert_eq!(words.next(), Some("/opt/pepper-kit/current/bin/pepper-kit"), "the deployed binary");
     // The subcommand: the words before the first option.
     let sub: Vec<&str> = words.take_while(|w| !w.starts_with('-')).collect();
     assert!(!sub.is_empty(), "{}", exec[0]);
