@@ -23,7 +23,7 @@ struct Robot {
     sshd: Sshd,
     known_hosts: PathBuf,
     _master: Master,
-    _camera: Proc,
+    camera: Option<Proc>,
     work: tempfile::TempDir,
 }
 
@@ -68,7 +68,7 @@ impl Robot {
         master.env(&mut rosbag).args(["play", "-q", "-l"]).arg(&bag);
         let camera = Proc::spawn(rosbag, master.home.path(), "rosbag-play");
         let known_hosts = s.trusted_known_hosts();
-        Robot { sshd: s, known_hosts, _master: master, _camera: camera, work }
+        Robot { sshd: s, known_hosts, _master: master, camera: Some(camera), work }
     }
 
     /// `pepper-kit --json deploy ARGS --host ...` (stdin not a terminal).
@@ -112,6 +112,14 @@ impl Robot {
     }
 }
 
+impl Drop for Robot {
+    fn drop(&mut self) {
+        if let Some(c) = self.camera.take() {
+            let _ = c.finish(Duration::ZERO);
+        }
+    }
+}
+
 /// This build's binary without its debug info (what `cargo build --release` ships is that size).
 fn stripped_binary(dir: &Path) -> PathBuf {
     let out = dir.join("pepper-kit");
@@ -146,13 +154,14 @@ fn deploy_checks_health_rolls_back_survives_a_cut_upload_and_prunes() {
     let bin_s = bin.to_str().unwrap();
     let model_s = model();
     let model_s = model_s.to_str().unwrap();
-    let args = |extra: &[&str], keep: &str| -> Vec<String> {
-        let mut v: Vec<String> = ["--binary", bin_s, "--model", model_s].iter().map(|s| s.to_string()).collect();
+    let args_with = |model: &str, extra: &[&str], keep: &str| -> Vec<String> {
+        let mut v: Vec<String> = ["--binary", bin_s, "--model", model].iter().map(|s| s.to_string()).collect();
         v.extend(HEALTH.iter().map(|s| s.to_string()));
         v.push(keep.to_string());
         v.extend(extra.iter().map(|s| s.to_string()));
         v
     };
+    let args = |extra: &[&str], keep: &str| args_with(model_s, extra, keep);
     let call = |v: Vec<String>| r.deploy(&v.iter().map(String::as_str).collect::<Vec<_>>());
 
     // No terminal and no --yes: refused before connecting, nothing written.
@@ -202,7 +211,7 @@ fn deploy_checks_health_rolls_back_survives_a_cut_upload_and_prunes() {
 
     // 3. A broken release (a corrupt model): the runtime fails, deploy rolls back and says why.
     let broken = r.file("broken.onnx", "this is not an ONNX model\n");
-    let o = call(args(&["--model", broken.to_str().unwrap()], "3"));
+    let o = call(args_with(broken.to_str().unwrap(), &[], "3"));
     assert_eq!(code(&o), 1, "{}\n{}", stdout(&o), stderr(&o));
     let e = error_of(&o);
     assert!(e.contains("is unhealthy: the service failed; the runtime's last error:"), "{e}");
