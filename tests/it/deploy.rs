@@ -301,6 +301,83 @@ fn deploy_checks_health_rolls_back_survives_a_cut_upload_and_prunes() {
     assert_eq!(code(&o), 0, "{}\n{}", stdout(&o), stderr(&o));
     assert_eq!(r.current().as_deref(), Some(second.as_str()));
     assert_eq!(r.service_exe(), Some(PathBuf::from("/opt/pepper-kit/releases").join(&second).join("bin/pepper-kit")));
+
+    // 7. Pruning by hand: consent needed; never the current or previous one, even with --keep 0.
+    assert_eq!(code(&r.deploy(&["prune", "--keep", "0"])), 2);
+    let o = r.deploy(&["prune", "--keep", "0", "--yes"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let p = json_lines(&o).into_iter().find(|l| l["event"] == "pruned").unwrap();
+    assert_eq!(p["pruned"], serde_json::json!([]));
+    assert_eq!(r.releases(), left);
+}
+
+/// The real `run` with `--status-file`, fed by the sample bag at 5 frames per second: the file
+/// is rewritten about every second by this process, its input rate is the bag's, and the last
+/// write on SIGTERM says nothing runs any more.
+#[test]
+fn run_writes_the_status_file_every_second_and_a_last_time_on_exit() {
+    let _one = serial();
+    let master = Master::start();
+    let work = tempfile::tempdir().unwrap();
+    let bag = work.path().join("sample.bag");
+    let o = super::common::run(&[
+        "bag",
+        "from-frames",
+        data("ros-sample").to_str().unwrap(),
+        bag.to_str().unwrap(),
+        "--repeat",
+        "10",
+        "--fps",
+        "5",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let file = work.path().join("status.json");
+    let node = master.pepper_kit_run(&["--status-file", file.to_str().unwrap()]);
+    let mut rosbag = Command::new("/usr/bin/rosbag");
+    master.env(&mut rosbag).args(["play", "-q", "-l"]).arg(&bag);
+    let camera = Proc::spawn(rosbag, master.home.path(), "rosbag-play");
+    let read = || -> Option<Value> { serde_json::from_slice(&std::fs::read(&file).ok()?).ok() };
+    let t0 = Instant::now();
+    let mut seen: Vec<Value> = Vec::new();
+    while t0.elapsed() < Duration::from_secs(60) {
+        if let Some(v) = read()
+            && seen.last().is_none_or(|l| l["updated_unix"] != v["updated_unix"])
+        {
+            seen.push(v);
+        }
+        if seen.iter().filter(|v| v["frames_processed"].as_u64() > Some(0)).count() >= 6 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let last = seen.last().cloned().unwrap_or_else(|| panic!("no status file: {}", node.stderr()));
+    assert_eq!(last["pid"], node.child.id(), "{last}");
+    let busy: Vec<&Value> = seen.iter().filter(|v| v["frames_processed"].as_u64() > Some(0)).collect();
+    assert!(busy.len() >= 6, "{seen:?}");
+    // About once a second: consecutive writes 0.5 to 2 s apart.
+    for w in busy.windows(2) {
+        let dt = w[1]["updated_unix"].as_f64().unwrap() - w[0]["updated_unix"].as_f64().unwrap();
+        assert!((0.5..2.0).contains(&dt), "{dt} s between writes");
+        assert!(w[1]["frames_in"].as_u64() >= w[0]["frames_in"].as_u64());
+    }
+    // The bag plays colour at 5 Hz: over 3 s that is 5 Hz, give or take a frame.
+    let input = last["input_hz"].as_f64().unwrap();
+    assert!((3.5..6.5).contains(&input), "input {input} Hz: {last}");
+    let processed = last["processed_hz"].as_f64().unwrap();
+    assert!(processed > 0.0 && processed <= input + 0.01, "{last}");
+    // Each processed frame is one colour frame (drops count both streams' unpaired messages).
+    assert!(last["frames_processed"].as_u64() <= last["frames_in"].as_u64(), "{last}");
+    assert!(last["drops"].is_u64() && last["people"].is_u64(), "{last}");
+    node.sigterm();
+    let fin = node.finish(Duration::from_secs(15));
+    let _ = camera.finish(Duration::ZERO);
+    assert!(fin.exited && fin.status.success(), "{}", fin.stderr);
+    let end = read().unwrap();
+    assert_eq!((end["processed_hz"].as_f64(), end["input_hz"].as_f64()), (Some(0.0), Some(0.0)), "{end}");
+    assert!(end["last_error"].is_null() && end["frames_processed"].as_u64() >= last["frames_processed"].as_u64());
+    assert!(
+        std::fs::read_dir(work.path()).unwrap().flatten().all(|e| !e.file_name().to_string_lossy().ends_with(".tmp"))
+    );
 }
 
 #[test]
