@@ -402,3 +402,52 @@ fn an_x86_64_binary_is_refused_by_an_aarch64_jetson_before_anything_is_written()
     assert!(error_of(&o).contains("pepper-kit.service on"), "{}", stdout(&o));
     assert!(!s.path("opt/pepper-kit/releases").exists(), "nothing written");
 }
+
+/// The simulated systemctl runs a unit for real and fails it as systemd does; journalctl and
+/// uname refuse what theirs refuse.
+#[test]
+fn the_simulated_systemd_runs_units_and_fails_them_like_systemd() {
+    let s = Sshd::jetpack(JetPack::Five);
+    let mut h = s.root_host();
+    let mut run = |argv: &[&str]| {
+        let o = h.run_root(argv).unwrap();
+        (o.status, o.stdout_str(), String::from_utf8_lossy(&o.stderr).trim().to_string())
+    };
+    let unit = |name: &str, body: &str| {
+        std::fs::write(s.path(&format!("etc/systemd/system/{name}")), format!("[Service]\n{body}\n")).unwrap()
+    };
+    assert_eq!(run(&["uname", "-m"]).1, "aarch64");
+    let (st, _, err) = run(&["systemctl", "start", "nope.service"]);
+    assert_eq!((st, err.as_str()), (5, "Failed to start nope.service: Unit nope.service not found."));
+    unit("sleeper.service", "ExecStart=/bin/sleep 60\nRuntimeDirectory=sleeper");
+    assert_eq!(run(&["systemctl", "start", "sleeper.service"]).0, 0);
+    assert_eq!(run(&["systemctl", "is-active", "sleeper.service"]), (0, "active".into(), String::new()));
+    assert!(s.path("run/sleeper").is_dir(), "RuntimeDirectory= made");
+    assert_eq!(run(&["systemctl", "stop", "sleeper.service"]).0, 0);
+    assert_eq!(run(&["systemctl", "is-active", "sleeper.service"]).1, "inactive");
+    assert!(!s.path("run/sleeper").exists(), "and removed at stop");
+    // A main process that exits non-zero fails the unit; the journal has its output.
+    unit("crash.service", "ExecStart=/bin/sh -c 'echo dying; exit 3'");
+    assert_eq!(run(&["systemctl", "restart", "crash.service"]).0, 0, "a start does not wait for the exit");
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(run(&["systemctl", "is-active", "crash.service"]), (3, "failed".into(), String::new()));
+    let journal = run(&["journalctl", "-u", "crash.service", "-n", "5", "--no-pager"]).1;
+    assert!(journal.contains("status=3"), "{journal}");
+    assert_eq!(run(&["journalctl", "--bogus"]).0, 1);
+    // A user that does not exist: 217/USER, nothing runs.
+    unit("who.service", "User=nobody-here\nExecStart=/bin/sleep 60");
+    run(&["systemctl", "start", "who.service"]);
+    assert_eq!(run(&["systemctl", "is-active", "who.service"]).1, "failed");
+    assert!(run(&["journalctl", "-u", "who.service"]).1.contains("status=217"));
+    // A false ConditionPathExists= skips the start.
+    unit("cond.service", "ConditionPathExists=/opt/none\nExecStart=/bin/sleep 60");
+    assert_eq!(run(&["systemctl", "start", "cond.service"]).0, 0);
+    assert_eq!(run(&["systemctl", "is-active", "cond.service"]).1, "inactive");
+    // A missing EnvironmentFile= (without `-`) fails it; with `-` it is optional.
+    unit("env.service", "EnvironmentFile=/etc/none.env\nExecStart=/bin/sleep 60");
+    run(&["systemctl", "start", "env.service"]);
+    assert_eq!(run(&["systemctl", "is-active", "env.service"]).1, "failed");
+    unit("env2.service", "EnvironmentFile=-/etc/none.env\nExecStart=/bin/sleep 60");
+    run(&["systemctl", "start", "env2.service"]);
+    assert_eq!(run(&["systemctl", "is-active", "env2.service"]).1, "active");
+}
