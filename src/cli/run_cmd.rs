@@ -1,6 +1,8 @@
 //! `pepper-kit run`: the perception runtime live, as a ROS 1 node (what the systemd unit
 //! starts on the robot). ROS arguments follow the flags, as for any ROS node:
-//! `pepper-kit run __ns:=/pepper camera/color/image_raw:=/cam/rgb`.
+//! `pepper-kit run __ns:=/pepper camera/color/image_raw:=/cam/rgb`. With `--status-file` (or
+//! `ros.status_file`) the status file `deploy` health-checks is written once the model is loaded,
+//! every second from the node's loop, and a last time on exit with the error that stopped it.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -58,10 +60,10 @@ pub fn run(args: RunArgs, settings: &mut Settings, out: &Output) -> Result<()> {
         settings.ros.status_file.clone().map(|p| StatusWriter::new(&p, settings.onnxruntime.provider.to_string()));
     let result = run_node(args, settings, out, &mut writer);
     // A last time on exit, with what stopped the runtime.
-    if let Some(w) = writer.as_mut() {
-        if let Err(e) = w.write_final(result.as_ref().err().map(|e| e.to_string())) {
-            tracing::warn!("the status file: {e}");
-        }
+    if let Some(w) = writer.as_mut()
+        && let Err(e) = w.write_final(result.as_ref().err().map(|e| e.to_string()))
+    {
+        tracing::warn!("the status file: {e}");
     }
     let last = result?;
     out.record(&serde_json::json!({ "summary": last }));

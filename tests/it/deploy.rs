@@ -52,33 +52,24 @@ impl Robot {
         std::fs::write(s.path("etc/pepper-kit/naoqi.conf"), "# no NAOqi in the test\n").unwrap();
         std::os::unix::fs::symlink(root().join(".venv"), s.path("opt/pepper-kit/.venv")).unwrap();
         let work = tempfile::tempdir().unwrap();
-        let bag = work.path().join("sample.bag");
-        let o = super::common::run(&[
-            "bag",
-            "from-frames",
-            data("ros-sample").to_str().unwrap(),
-            bag.to_str().unwrap(),
-            "--repeat",
-            "10",
-            "--fps",
-            "5",
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let mut rosbag = Command::new("/usr/bin/rosbag");
-        master.env(&mut rosbag).args(["play", "-q", "-l"]).arg(&bag);
-        let camera = Proc::spawn(rosbag, master.home.path(), "rosbag-play");
+        let camera = play_sample_camera(&master, work.path());
         let known_hosts = s.trusted_known_hosts();
         Robot { sshd: s, known_hosts, _master: master, camera: Some(camera), work }
     }
 
-    /// `pepper-kit --json deploy ARGS --host ...` (stdin not a terminal).
+    /// `pepper-kit --json deploy ARGS --host root@...` (stdin not a terminal).
     fn deploy(&self, args: &[&str]) -> Output {
+        self.deploy_as("root", args)
+    }
+
+    /// The same as `user` (`ops`: sudo without a password).
+    fn deploy_as(&self, user: &str, args: &[&str]) -> Output {
         let (head, tail) = match args.first() {
             Some(&sub) if ["status", "rollback", "prune"].contains(&sub) => (vec![sub], &args[1..]),
             _ => (vec![], args),
         };
         let mut all: Vec<String> = ["--json", "deploy"].iter().chain(head.iter()).map(|s| s.to_string()).collect();
-        all.extend(self.sshd.flags(&self.known_hosts));
+        all.extend(self.sshd.flags_as(user, &self.known_hosts));
         all.extend(tail.iter().map(|s| s.to_string()));
         super::common::run(&all.iter().map(String::as_str).collect::<Vec<_>>())
     }
@@ -110,6 +101,19 @@ impl Robot {
         std::fs::write(&p, text).unwrap();
         p
     }
+}
+
+/// The sample camera (tests/data/ros-sample) as a bag of realsense2_camera's topics at 5 frames
+/// per second, played in a loop by `rosbag play` into `master`.
+fn play_sample_camera(master: &Master, dir: &Path) -> Proc {
+    let bag = dir.join("sample.bag");
+    let (frames, bag_s) = (data("ros-sample"), bag.to_str().unwrap());
+    let o =
+        super::common::run(&["bag", "from-frames", frames.to_str().unwrap(), bag_s, "--repeat", "10", "--fps", "5"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut rosbag = Command::new("/usr/bin/rosbag");
+    master.env(&mut rosbag).args(["play", "-q", "-l"]).arg(&bag);
+    Proc::spawn(rosbag, master.home.path(), "rosbag-play")
 }
 
 impl Drop for Robot {
@@ -270,9 +274,14 @@ fn deploy_checks_health_rolls_back_survives_a_cut_upload_and_prunes() {
     //    plus current and previous.
     let conf = |c: &str| r.file(&format!("conf-{c}.toml"), &format!("[detect]\nconf = {c}\n"));
     let (c2, c3) = (conf("0.3"), conf("0.35"));
-    let o = call(args(&["--settings", c2.to_str().unwrap()], "3"));
+    // This one as `ops`, through sudo: the upload goes into a staging folder handed to ops,
+    // sealed root's before the rename.
+    let v = args(&["--settings", c2.to_str().unwrap()], "3");
+    let o = r.deploy_as("ops", &v.iter().map(String::as_str).collect::<Vec<_>>());
     assert_eq!(code(&o), 0, "{}\n{}", stdout(&o), stderr(&o));
     let second = done(&o)["outcome"]["release"].as_str().unwrap().to_string();
+    let owner = std::fs::metadata(r.sshd.path(&format!("opt/pepper-kit/releases/{second}/bin/pepper-kit"))).unwrap();
+    assert_eq!(std::os::unix::fs::MetadataExt::uid(&owner), 0, "the release is root's");
     assert!(r.releases().iter().all(|n| !n.starts_with(".incoming-")), "{:?}", r.releases());
     let o = call(args(&["--settings", c3.to_str().unwrap()], "1"));
     assert_eq!(code(&o), 0, "{}\n{}", stdout(&o), stderr(&o));
@@ -319,23 +328,9 @@ fn run_writes_the_status_file_every_second_and_a_last_time_on_exit() {
     let _one = serial();
     let master = Master::start();
     let work = tempfile::tempdir().unwrap();
-    let bag = work.path().join("sample.bag");
-    let o = super::common::run(&[
-        "bag",
-        "from-frames",
-        data("ros-sample").to_str().unwrap(),
-        bag.to_str().unwrap(),
-        "--repeat",
-        "10",
-        "--fps",
-        "5",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     let file = work.path().join("status.json");
     let node = master.pepper_kit_run(&["--status-file", file.to_str().unwrap()]);
-    let mut rosbag = Command::new("/usr/bin/rosbag");
-    master.env(&mut rosbag).args(["play", "-q", "-l"]).arg(&bag);
-    let camera = Proc::spawn(rosbag, master.home.path(), "rosbag-play");
+    let camera = play_sample_camera(&master, work.path());
     let read = || -> Option<Value> { serde_json::from_slice(&std::fs::read(&file).ok()?).ok() };
     let t0 = Instant::now();
     let mut seen: Vec<Value> = Vec::new();
