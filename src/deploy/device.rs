@@ -374,12 +374,17 @@ pub fn deploy(
     } else {
         root(host, "completing the release folder", &["mv", "-T", "--", &staging, &final_dir])?;
     }
-    let fallback = current.as_deref().filter(|c| *c != name);
-    let health = activate(host, &name, fallback, policy, cancel, hooks)?;
+    // Back to the release that was current; when this one already was (a redeploy of an
+    // unhealthy release), to the previous one.
+    let fallback = match current {
+        Some(c) if c != name => Some(c),
+        _ => previous.clone().filter(|p| *p != name),
+    };
+    let health = activate(host, &name, fallback.as_deref(), policy, cancel, hooks)?;
     let previous = match fallback {
         Some(old) => {
-            switch_link(host, PREVIOUS, old)?;
-            Some(old.to_string())
+            switch_link(host, PREVIOUS, &old)?;
+            Some(old)
         }
         None => previous,
     };

@@ -23,7 +23,7 @@ struct Robot {
     sshd: Sshd,
     known_hosts: PathBuf,
     _master: Master,
-    camera: Option<Proc>,
+    _camera: KillOnDrop,
     work: tempfile::TempDir,
 }
 
@@ -54,7 +54,7 @@ impl Robot {
         let work = tempfile::tempdir().unwrap();
         let camera = play_sample_camera(&master, work.path());
         let known_hosts = s.trusted_known_hosts();
-        Robot { sshd: s, known_hosts, _master: master, camera: Some(camera), work }
+        Robot { sshd: s, known_hosts, _master: master, _camera: KillOnDrop(Some(camera)), work }
     }
 
     /// `pepper-kit --json deploy ARGS --host root@...` (stdin not a terminal).
@@ -103,6 +103,18 @@ impl Robot {
     }
 }
 
+/// Kills a process a failed test leaves running.
+struct KillOnDrop(Option<Proc>);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if let Some(p) = self.0.as_mut() {
+            let _ = p.child.kill();
+            let _ = p.child.wait();
+        }
+    }
+}
+
 /// The sample camera (tests/data/ros-sample) as a bag of realsense2_camera's topics at 5 frames
 /// per second, played in a loop by `rosbag play` into `master`.
 fn play_sample_camera(master: &Master, dir: &Path) -> Proc {
@@ -114,14 +126,6 @@ fn play_sample_camera(master: &Master, dir: &Path) -> Proc {
     let mut rosbag = Command::new("/usr/bin/rosbag");
     master.env(&mut rosbag).args(["play", "-q", "-l"]).arg(&bag);
     Proc::spawn(rosbag, master.home.path(), "rosbag-play")
-}
-
-impl Drop for Robot {
-    fn drop(&mut self) {
-        if let Some(c) = self.camera.take() {
-            let _ = c.finish(Duration::ZERO);
-        }
-    }
 }
 
 /// This build's binary without its debug info (what `cargo build --release` ships is that size).
@@ -329,8 +333,8 @@ fn run_writes_the_status_file_every_second_and_a_last_time_on_exit() {
     let master = Master::start();
     let work = tempfile::tempdir().unwrap();
     let file = work.path().join("status.json");
-    let node = master.pepper_kit_run(&["--status-file", file.to_str().unwrap()]);
-    let camera = play_sample_camera(&master, work.path());
+    let mut node = KillOnDrop(Some(master.pepper_kit_run(&["--status-file", file.to_str().unwrap()])));
+    let _camera = KillOnDrop(Some(play_sample_camera(&master, work.path())));
     let read = || -> Option<Value> { serde_json::from_slice(&std::fs::read(&file).ok()?).ok() };
     let t0 = Instant::now();
     let mut seen: Vec<Value> = Vec::new();
@@ -345,8 +349,9 @@ fn run_writes_the_status_file_every_second_and_a_last_time_on_exit() {
         }
         std::thread::sleep(Duration::from_millis(100));
     }
-    let last = seen.last().cloned().unwrap_or_else(|| panic!("no status file: {}", node.stderr()));
-    assert_eq!(last["pid"], node.child.id(), "{last}");
+    let running = node.0.as_ref().unwrap();
+    let last = seen.last().cloned().unwrap_or_else(|| panic!("no status file: {}", running.stderr()));
+    assert_eq!(last["pid"], running.child.id(), "{last}");
     let busy: Vec<&Value> = seen.iter().filter(|v| v["frames_processed"].as_u64() > Some(0)).collect();
     assert!(busy.len() >= 6, "{seen:?}");
     // About once a second: consecutive writes 0.5 to 2 s apart.
@@ -363,9 +368,9 @@ fn run_writes_the_status_file_every_second_and_a_last_time_on_exit() {
     // Each processed frame is one colour frame (drops count both streams' unpaired messages).
     assert!(last["frames_processed"].as_u64() <= last["frames_in"].as_u64(), "{last}");
     assert!(last["drops"].is_u64() && last["people"].is_u64(), "{last}");
+    let node = node.0.take().unwrap();
     node.sigterm();
     let fin = node.finish(Duration::from_secs(15));
-    let _ = camera.finish(Duration::ZERO);
     assert!(fin.exited && fin.status.success(), "{}", fin.stderr);
     let end = read().unwrap();
     assert_eq!((end["processed_hz"].as_f64(), end["input_hz"].as_f64()), (Some(0.0), Some(0.0)), "{end}");
@@ -390,8 +395,16 @@ fn an_x86_64_binary_is_refused_by_an_aarch64_jetson_before_anything_is_written()
     let e = error_of(&o);
     assert!(e.ends_with(&format!("built for {}, but the device is aarch64", std::env::consts::ARCH)), "{e}");
     assert!(!s.path("opt/pepper-kit/releases").exists(), "nothing written");
-    // The same Jetson saying x86_64 passes that check and stops at the next: no runtime unit.
+    // The same Jetson saying x86_64 passes that check and stops at the next: a full disk
+    // (1 MB free), then, with room, no runtime unit.
     std::fs::write(s.sim_state("arch"), "x86_64\n").unwrap();
+    std::fs::write(s.sim_state("df-avail"), "1000000\n").unwrap();
+    let o = deploy(&s);
+    assert_eq!(code(&o), 3, "{}", stderr(&o));
+    let e = error_of(&o);
+    assert!(e.starts_with("/opt on ") && e.contains(": 1 MB free, the release needs "), "{e}");
+    assert!(!s.path("opt/pepper-kit/releases").exists(), "nothing written");
+    std::fs::remove_file(s.sim_state("df-avail")).unwrap();
     let o = deploy(&s);
     assert_eq!(code(&o), 3, "{}", stderr(&o));
     assert!(error_of(&o).contains("pepper-kit.service on"), "{}", stdout(&o));
