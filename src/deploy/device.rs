@@ -290,8 +290,17 @@ fn upload(host: &mut Host, bundle: &Bundle, hooks: &mut Hooks<'_>, cancel: &Atom
             return Err(Error::runtime("deploy", "interrupted during the upload; the current release is untouched"));
         }
         let uploaded = &mut *hooks.uploaded;
-        host.target
-            .upload_progress(&f.data, &format!("{staging}/{}", f.rel), f.mode, &mut |n| uploaded(done + n, total))?;
+        let mut go_on = |n: u64| {
+            uploaded(done + n, total);
+            !cancel.load(Ordering::Relaxed)
+        };
+        host.target.upload_progress(&f.data, &format!("{staging}/{}", f.rel), f.mode, &mut go_on).map_err(|e| {
+            if cancel.load(Ordering::Relaxed) {
+                Error::runtime("deploy", "interrupted during the upload; the current release is untouched")
+            } else {
+                e
+            }
+        })?;
         done += f.data.len() as u64;
     }
     host.target.upload(bundle.manifest("").as_bytes(), &format!("{staging}/SHA256SUMS"), 0o644)?;

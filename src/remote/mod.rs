@@ -91,8 +91,15 @@ pub trait Target: Send {
     /// Writes `data` to `path` on the target with permissions `mode`, replacing it.
     fn upload(&mut self, data: &[u8], path: &str, mode: u32) -> Result<()>;
 
-    /// As [`Target::upload`], calling `progress` with the bytes written so far.
-    fn upload_progress(&mut self, data: &[u8], path: &str, mode: u32, progress: &mut dyn FnMut(u64)) -> Result<()> {
+    /// As [`Target::upload`], calling `progress` with the bytes written so far; when it returns
+    /// `false` the upload stops with an error (the file is left partial).
+    fn upload_progress(
+        &mut self,
+        data: &[u8],
+        path: &str,
+        mode: u32,
+        progress: &mut dyn FnMut(u64) -> bool,
+    ) -> Result<()> {
         self.upload(data, path, mode)?;
         progress(data.len() as u64);
         Ok(())

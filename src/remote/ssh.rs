@@ -375,10 +375,16 @@ impl Target for SshTarget {
     }
 
     fn upload(&mut self, data: &[u8], path: &str, mode: u32) -> Result<()> {
-        self.upload_progress(data, path, mode, &mut |_| {})
+        self.upload_progress(data, path, mode, &mut |_| true)
     }
 
-    fn upload_progress(&mut self, data: &[u8], path: &str, mode: u32, progress: &mut dyn FnMut(u64)) -> Result<()> {
+    fn upload_progress(
+        &mut self,
+        data: &[u8],
+        path: &str,
+        mode: u32,
+        progress: &mut dyn FnMut(u64) -> bool,
+    ) -> Result<()> {
         let what = format!("upload of {path} to {}", self.opts.display());
         let sftp = self.reconnecting(&what, |s| s.sftp())?;
         let p = Path::new(path);
@@ -390,7 +396,9 @@ impl Target for SshTarget {
         for chunk in data.chunks(1 << 20) {
             f.write_all(chunk).map_err(|e| self.lost(&what, e))?;
             written += chunk.len() as u64;
-            progress(written);
+            if !progress(written) {
+                return Err(Error::runtime(&what, "interrupted"));
+            }
         }
         f.fsync().ok();
         drop(f);

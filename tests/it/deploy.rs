@@ -237,29 +237,36 @@ fn deploy_checks_health_rolls_back_survives_a_cut_upload_and_prunes() {
     let mut all: Vec<String> = ["--json", "deploy"].iter().map(|s| s.to_string()).collect();
     all.extend(r.sshd.flags(&r.known_hosts));
     all.extend(cut_args);
-    let child = Command::new(env!("CARGO_BIN_EXE_pepper-kit"))
-        .args(&all)
-        .current_dir(root())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
     let staged = r.sshd.path("opt/pepper-kit/releases");
-    let t0 = Instant::now();
-    let partial = loop {
-        let incoming = std::fs::read_dir(&staged)
-            .unwrap()
-            .flatten()
-            .find(|e| e.file_name().to_string_lossy().starts_with(".incoming-"))
-            .map(|e| e.path().join("bin/pepper-kit"));
-        if let Some(size) = incoming.as_ref().and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len())
-            && size > 8 << 20
-        {
-            break size;
+    // Starts the big deploy and returns once more than 8 MiB of its binary are on the Jetson
+    // (written since it started: not an earlier cut upload's).
+    let upload_under_way = || {
+        let spawned = std::time::SystemTime::now();
+        let child = Command::new(env!("CARGO_BIN_EXE_pepper-kit"))
+            .args(&all)
+            .current_dir(root())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let t0 = Instant::now();
+        loop {
+            let incoming = std::fs::read_dir(&staged)
+                .unwrap()
+                .flatten()
+                .find(|e| e.file_name().to_string_lossy().starts_with(".incoming-"))
+                .map(|e| e.path().join("bin/pepper-kit"));
+            if let Some(m) = incoming.as_ref().and_then(|p| std::fs::metadata(p).ok())
+                && m.len() > 8 << 20
+                && m.modified().unwrap() > spawned
+            {
+                return (child, m.len());
+            }
+            assert!(t0.elapsed() < Duration::from_secs(120), "the upload never started");
+            std::thread::sleep(Duration::from_millis(20));
         }
-        assert!(t0.elapsed() < Duration::from_secs(120), "the upload never started");
-        std::thread::sleep(Duration::from_millis(20));
     };
+    let (child, partial) = upload_under_way();
     r.sshd.kill_sessions();
     let o = child.wait_with_output().unwrap();
     assert_eq!(code(&o), 3, "{}\n{}", stdout(&o), stderr(&o));
@@ -273,6 +280,19 @@ fn deploy_checks_health_rolls_back_survives_a_cut_upload_and_prunes() {
     assert_eq!(listed.len(), 2, "the cut upload is no release: {listed:?}");
     assert_eq!(st["status"]["current"], first.as_str());
     assert_eq!(st["status"]["service"], "active");
+
+    // Ctrl-C mid-upload (a new upload: the cut one's folder is removed first): stops at once,
+    // the current release untouched.
+    let (child, _) = upload_under_way();
+    // SAFETY: kill(2) of the deploy this test started.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGINT);
+    }
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(code(&o), 3, "{}\n{}", stdout(&o), stderr(&o));
+    assert!(error_of(&o).contains("interrupted during the upload; the current release is untouched"), "{}", stdout(&o));
+    assert_eq!(r.current().as_deref(), Some(first.as_str()));
+    assert_eq!(r.releases().iter().filter(|n| !n.starts_with('.')).count(), 2);
 
     // 5. The next deploys succeed (and remove the cut upload); pruning keeps the newest one
     //    plus current and previous.
