@@ -240,9 +240,11 @@ fn deploy_checks_health_rolls_back_survives_a_cut_upload_and_prunes() {
     let staged = r.sshd.path("opt/pepper-kit/releases");
     // Starts the big deploy and returns once more than 8 MiB of its binary are on the Jetson
     // (written since it started: not an earlier cut upload's).
+    // The child goes to the caller, which waits for it.
+    #[allow(clippy::zombie_processes)]
     let upload_under_way = || {
         let spawned = std::time::SystemTime::now();
-        let child = Command::new(env!("CARGO_BIN_EXE_pepper-kit"))
+        let mut child = Command::new(env!("CARGO_BIN_EXE_pepper-kit"))
             .args(&all)
             .current_dir(root())
             .stdout(std::process::Stdio::piped())
@@ -252,17 +254,22 @@ fn deploy_checks_health_rolls_back_survives_a_cut_upload_and_prunes() {
         let t0 = Instant::now();
         loop {
             let incoming = std::fs::read_dir(&staged)
-                .unwrap()
+                .into_iter()
+                .flatten()
                 .flatten()
                 .find(|e| e.file_name().to_string_lossy().starts_with(".incoming-"))
                 .map(|e| e.path().join("bin/pepper-kit"));
             if let Some(m) = incoming.as_ref().and_then(|p| std::fs::metadata(p).ok())
                 && m.len() > 8 << 20
-                && m.modified().unwrap() > spawned
+                && m.modified().is_ok_and(|t| t > spawned)
             {
                 return (child, m.len());
             }
-            assert!(t0.elapsed() < Duration::from_secs(120), "the upload never started");
+            if t0.elapsed() > Duration::from_secs(120) {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("the upload never started");
+            }
             std::thread::sleep(Duration::from_millis(20));
         }
     };
