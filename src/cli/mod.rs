@@ -10,6 +10,7 @@ mod bom_cmd;
 mod cad_cmd;
 mod config_cmd;
 mod connect;
+mod deploy_cmd;
 mod detect;
 mod doctor_cmd;
 mod facts_cmd;
@@ -90,6 +91,8 @@ pub enum Commands {
     Provision(provision_cmd::ProvisionArgs),
     /// Check a running kit end to end: each check passes, fails with the fix, or is skipped with why.
     Doctor(doctor_cmd::DoctorArgs),
+    /// Deploy a release to the Jetson: upload, atomic switch, health check, rollback when unhealthy.
+    Deploy(deploy_cmd::DeployArgs),
     /// ROS1 bag files: summarise one.
     #[command(subcommand)]
     Bag(bag_cmd::BagCommand),
@@ -171,8 +174,13 @@ fn init_logging(verbose: u8) {
             if verbose > 2 { "debug" } else { "error" }
         ))
     });
-    let _ =
-        tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        // Colours only on a terminal: a journal or a log file gets plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .try_init();
 }
 
 /// Runs a parsed command line.
@@ -193,6 +201,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Commands::Facts(args) => facts_cmd::run(args, &settings, &out),
         Commands::Provision(args) => provision_cmd::run(args, &settings, &out),
         Commands::Doctor(args) => doctor_cmd::run(args, &settings, &out),
+        Commands::Deploy(args) => deploy_cmd::run(args, &settings, &out),
         Commands::Bag(cmd) => bag_cmd::run(cmd, &settings, &out),
     }
 }

@@ -244,8 +244,7 @@ fn under_load_needs_the_runtime_processing_and_reports_its_rate() {
     );
 
     // Running, but no status file.
-    std::fs::create_dir_all(s.sim_state("active")).unwrap();
-    std::fs::write(s.sim_state("active/pepper-kit.service"), "active\n").unwrap();
+    s.mark_service_active("pepper-kit.service", true);
     let (_, code, err) = measure(&args);
     assert_eq!(code, 3, "{err}");
     assert!(err.contains("/run/pepper-kit/status.json is missing"), "{err}");

@@ -222,8 +222,7 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
         s.path("opt/pepper-kit/calibration/extrinsics.yaml"),
     )
     .unwrap();
-    std::fs::create_dir_all(s.sim_state("active")).unwrap();
-    std::fs::write(s.sim_state("active/pepper-kit.service"), "active\n").unwrap();
+    s.mark_service_active("pepper-kit.service", true);
     let naoqi = TcpListener::bind("127.0.0.1:0").unwrap();
     point_naoqi_at(&s, naoqi.local_addr().unwrap().port());
     let mut status = LiveStatus::start(&s.status_file());
@@ -273,11 +272,11 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     std::os::unix::fs::symlink(&target, &active).unwrap();
 
     // Stopped service: named once; its status file is then not judged.
-    std::fs::remove_file(s.sim_state("active/pepper-kit.service")).unwrap();
+    s.mark_service_active("pepper-kit.service", false);
     let o = doctor(&s, &master, &kh);
     only_fails(&o, "runtime-service", "sudo systemctl start pepper-kit.service");
     assert_eq!(check(&checks(&o), "status-file")["outcome"], "skip");
-    std::fs::write(s.sim_state("active/pepper-kit.service"), "active\n").unwrap();
+    s.mark_service_active("pepper-kit.service", true);
 
     // Stale status file: the runtime stopped writing a minute ago.
     drop(status);
@@ -350,3 +349,4 @@ fn an_unreachable_host_is_exit_3_with_every_check_skipped() {
     assert!(check(&all, "ssh")["why"].as_str().unwrap().contains("cannot connect"), "{}", stdout(&o));
     assert!(all.iter().skip(1).all(|c| c["outcome"] == "skip" && c["why"] == "the Jetson cannot be reached"));
 }
+

@@ -73,8 +73,8 @@ impl Sshd {
             require_tool("unshare", "util-linux");
             make_jetson(d, jetpack);
             let mounts = format!(
-                "set -e\nD={d}\nmount --bind $D/etc /etc\nmount --bind $D/opt /opt\nmount --bind $D/roothome /root\n\
-                 mount --bind $D/sbin /usr/local/sbin\nmount --bind $D/sbin /usr/local/bin\nmount --bind $D/home /home\nmount --bind $D/firmware /sys/firmware\nmount --bind $D/sysbus /sys/bus\nmount --bind $D/sysclass /sys/class\nmount --bind $D/keyrings /usr/share/keyrings\nmount --bind $D/run /run\n{sshd}\n",
+                "set -e\nD={d}\nmount --bind $D/etc /etc\nmount --bind $D/opt /opt\nmount --bind $D/run /run\nmount --bind $D/roothome /root\n\
+                 mount --bind $D/sbin /usr/local/sbin\nmount --bind $D/sbin /usr/local/bin\nmount --bind $D/home /home\nmount --bind $D/firmware /sys/firmware\nmount --bind $D/sysbus /sys/bus\nmount --bind $D/sysclass /sys/class\nmount --bind $D/keyrings /usr/share/keyrings\n{sshd}\n",
                 d = d.display()
             );
             std::fs::write(d.join("ns.sh"), mounts).unwrap();
@@ -136,9 +136,51 @@ impl Sshd {
         v.iter().map(|s| s.to_string()).collect()
     }
 
+    /// Records `unit` in the simulated systemd as active with a live main process (a `sleep`
+    /// standing in for it, which the simulator's liveness check sees and the drop stops), or as
+    /// stopped, without running the unit.
+    pub fn mark_service_active(&self, unit: &str, active: bool) {
+        std::fs::create_dir_all(self.sim_state("services")).unwrap();
+        let state = if active {
+            let stand_in = std::process::Command::new("sleep").arg("86400").spawn().expect("sleep");
+            format!("active {}\n", stand_in.id())
+        } else {
+            "inactive\n".to_string()
+        };
+        std::fs::write(self.sim_state(&format!("services/{unit}")), state).unwrap();
+    }
+
     /// The runtime's status file as the simulated Jetson sees it (`/run/pepper-kit/status.json`).
     pub fn status_file(&self) -> PathBuf {
         self.path("run/pepper-kit/status.json")
+    }
+
+    /// Cuts every SSH connection (a dropped network): kills the server's per-connection sshd
+    /// processes and their sshd children, found by parent PID; the listener stays.
+    pub fn kill_sessions(&self) {
+        let listener: i32 = std::fs::read_to_string(self.path("sshd.pid")).unwrap().trim().parse().unwrap();
+        let children = |pid: i32| -> Vec<i32> {
+            std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+                .unwrap_or_default()
+                .split_whitespace()
+                .filter_map(|p| p.parse().ok())
+                .collect()
+        };
+        let mut todo = children(listener);
+        let mut all = Vec::new();
+        while let Some(p) = todo.pop() {
+            let comm = std::fs::read_to_string(format!("/proc/{p}/comm")).unwrap_or_default();
+            if comm.trim().starts_with("sshd") {
+                todo.extend(children(p));
+                all.push(p);
+            }
+        }
+        for p in all {
+            // SAFETY: kill(2) of this test server's own session processes.
+            unsafe {
+                libc::kill(p, libc::SIGKILL);
+            }
+        }
     }
 
     /// A file of the simulated Jetson's state (`/opt/jetson-sim/NAME` inside).
@@ -151,6 +193,18 @@ impl Drop for Sshd {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+        // The simulated services' main processes outlive the sshd (they are detached, as a
+        // unit's are): stop them with their Jetson.
+        for e in std::fs::read_dir(self.sim_state("services")).into_iter().flatten().flatten() {
+            let state = std::fs::read_to_string(e.path()).unwrap_or_default();
+            let mut words = state.split_whitespace();
+            if let (Some("active" | "stopping"), Some(Ok(pid))) = (words.next(), words.next().map(str::parse::<i32>)) {
+                // SAFETY: kill(2) of a process this test's simulated systemctl started.
+                unsafe {
+                    libc::kill(pid, libc::SIGKILL);
+                }
+            }
+        }
     }
 }
 
