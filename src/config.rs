@@ -50,6 +50,9 @@ pub struct TensorRtSettings {
     pub engine_cache: Option<PathBuf>,
     /// Builder workspace in MiB.
     pub workspace_mib: Option<usize>,
+    /// The optimisation profile of a dynamic input, `NAME:1x3xHxW` (min = opt = max), so the
+    /// engine is built once for the runtime's shape (`trt_profile_{min,opt,max}_shapes`).
+    pub profile_shape: Option<String>,
 }
 
 impl Default for TensorRtSettings {
@@ -60,6 +63,7 @@ impl Default for TensorRtSettings {
             int8_calibration_table: None,
             engine_cache: None,
             workspace_mib: None,
+            profile_shape: None,
         }
     }
 }
@@ -77,6 +81,8 @@ pub struct RuntimeSettings {
     /// they sleep, and the core they would burn decodes the next frame instead
     /// (`cli::sequence`); on a 2-core CPU that is what lets decoding hide behind the network.
     pub spinning: bool,
+    /// Fail when `provider` is not available instead of falling back to the next one.
+    pub require_provider: bool,
     pub tensorrt: TensorRtSettings,
 }
 
@@ -87,6 +93,7 @@ impl Default for RuntimeSettings {
             provider: Provider::Cpu,
             threads: 0,
             spinning: false,
+            require_provider: false,
             tensorrt: TensorRtSettings::default(),
         }
     }

@@ -8,6 +8,7 @@
 //! - [`kit`]: the kit description (components, printer, printed parts, battery);
 //! - [`bom`], [`cad`], [`battery`]: the bill of materials, the printable parts, the battery budget;
 //! - [`flash`]: flashing the Jetson (SD-card images, the L4T BSP in recovery mode);
+//! - [`engine`]: TensorRT engines on the device (cache key, trtexec, drift check, build);
 //! - [`remote`]: targets (local, SSH), sudo, facts; [`provision`]: the Jetson's provisioning steps;
 //! - [`ros`]: the live ROS node and its messages;
 //! - [`bag`]: ROS1 bag files (format 2.0): reading, writing, `rosbag info`;
@@ -19,6 +20,7 @@ pub mod bom;
 pub mod cad;
 pub mod cli;
 pub mod config;
+pub mod engine;
 pub mod error;
 pub mod flash;
 pub mod kit;

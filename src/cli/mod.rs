@@ -113,6 +113,24 @@ pub struct ModelArgs {
     /// ONNX Runtime library (libonnxruntime.so) [default: ORT_DYLIB_PATH, onnxruntime.library, searched].
     #[arg(long, value_name = "FILE")]
     pub onnxruntime_lib: Option<PathBuf>,
+    /// Fail when the provider is not available instead of falling back [default: onnxruntime.require_provider].
+    #[arg(long)]
+    pub require_provider: bool,
+    /// TensorRT: keep built engines in this folder [default: onnxruntime.tensorrt.engine_cache].
+    #[arg(long, value_name = "DIR")]
+    pub engine_cache: Option<PathBuf>,
+    /// TensorRT: build the engine in this precision [default: fp16 (onnxruntime.tensorrt.fp16/int8)].
+    #[arg(long, value_enum, value_name = "PRECISION")]
+    pub trt_precision: Option<crate::engine::key::Precision>,
+    /// TensorRT: the INT8 calibration table's file name, in the engine cache folder.
+    #[arg(long, value_name = "NAME")]
+    pub trt_calib_table: Option<String>,
+    /// TensorRT: the builder's workspace in MiB [default: onnxruntime.tensorrt.workspace_mib].
+    #[arg(long, value_name = "MIB")]
+    pub trt_workspace_mib: Option<usize>,
+    /// TensorRT: the dynamic input's one profile, NAME:1x3xHxW [default: onnxruntime.tensorrt.profile_shape].
+    #[arg(long, value_name = "SHAPE")]
+    pub trt_profile: Option<String>,
 }
 
 fn parse_size(s: &str) -> std::result::Result<[u32; 2], String> {
@@ -141,6 +159,25 @@ impl ModelArgs {
         }
         if let Some(l) = &self.onnxruntime_lib {
             settings.onnxruntime.library = Some(l.clone());
+        }
+        let rt = &mut settings.onnxruntime;
+        rt.require_provider |= self.require_provider;
+        let trt = &mut rt.tensorrt;
+        if let Some(dir) = &self.engine_cache {
+            trt.engine_cache = Some(dir.clone());
+        }
+        if let Some(p) = self.trt_precision {
+            trt.int8 = p == crate::engine::key::Precision::Int8;
+            trt.fp16 = true;
+        }
+        if let Some(t) = &self.trt_calib_table {
+            trt.int8_calibration_table = Some(t.clone());
+        }
+        if let Some(w) = self.trt_workspace_mib {
+            trt.workspace_mib = Some(w);
+        }
+        if let Some(p) = &self.trt_profile {
+            trt.profile_shape = Some(p.clone());
         }
         settings.validate().map_err(Error::usage)
     }

@@ -129,12 +129,13 @@ fn register_provider(
         Provider::Cpu => &[Provider::Cpu],
     };
     for &provider in chain {
-        let available = match provider {
-            Provider::Tensorrt => ep::TensorRT::is_available().unwrap_or(false),
-            Provider::Cuda => ep::CUDA::is_available().unwrap_or(false),
-            Provider::Cpu => return Ok((builder, Provider::Cpu)),
-        };
-        if !available {
+        if provider == Provider::Cpu {
+            return Ok((builder, Provider::Cpu));
+        }
+        if !is_available(provider) {
+            if settings.require_provider {
+                return Err(provider_missing(provider));
+            }
             tracing::warn!("the {provider} execution provider is not in this ONNX Runtime build; falling back");
             continue;
         }
@@ -155,12 +156,20 @@ fn register_provider(
                 if let Some(mib) = trt.workspace_mib {
                     ep = ep.with_max_workspace_size(mib << 20);
                 }
+                if let Some(shape) = &trt.profile_shape {
+                    ep =
+                        ep.with_profile_min_shapes(shape).with_profile_opt_shapes(shape).with_profile_max_shapes(shape);
+                }
                 ep.build().error_on_failure()
             }
             _ => ep::CUDA::default().build().error_on_failure(),
         };
         match builder.with_execution_providers([dispatch]) {
             Ok(b) => return Ok((b, provider)),
+            Err(e) if settings.require_provider => {
+                return Err(Error::runtime(format!("the {provider} execution provider"), e.to_string())
+                    .with_hint("check the provider's libraries (CUDA, TensorRT) on this machine"));
+            }
             Err(e) => {
                 tracing::warn!("the {provider} execution provider failed to register ({e}); falling back");
                 builder = e.recover();
@@ -168,6 +177,43 @@ fn register_provider(
         }
     }
     Ok((builder, Provider::Cpu))
+}
+
+/// Whether this ONNX Runtime build has `provider` (the CPU always).
+pub fn is_available(provider: Provider) -> bool {
+    match provider {
+        Provider::Tensorrt => ep::TensorRT::is_available().unwrap_or(false),
+        Provider::Cuda => ep::CUDA::is_available().unwrap_or(false),
+        Provider::Cpu => true,
+    }
+}
+
+/// The providers ONNX Runtime's library (loaded from `library`, else searched) really has.
+pub fn available_providers(library: Option<&Path>) -> Result<Vec<Provider>> {
+    ortlib::init(library)?;
+    Ok(available_now())
+}
+
+fn provider_missing(provider: Provider) -> Error {
+    Error::runtime(
+        format!("the {provider} execution provider"),
+        format!("not in this ONNX Runtime build (it has: {})", provider_list(&available_now())),
+    )
+    .with_hint(match provider {
+        Provider::Tensorrt => {
+            "install a TensorRT-enabled ONNX Runtime (on a Jetson: `pepper-kit provision` puts JetPack's onnxruntime-gpu wheel into /opt/pepper-kit/.venv), or ask for another provider"
+        }
+        _ => "install an ONNX Runtime built with it, or ask for another provider",
+    })
+}
+
+fn available_now() -> Vec<Provider> {
+    [Provider::Tensorrt, Provider::Cuda, Provider::Cpu].into_iter().filter(|p| is_available(*p)).collect()
+}
+
+/// `TensorRT, CPU`.
+pub fn provider_list(list: &[Provider]) -> String {
+    list.iter().map(|p| p.to_string()).collect::<Vec<_>>().join(", ")
 }
 
 impl PoseModel {

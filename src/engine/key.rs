@@ -1,0 +1,162 @@
+//! The cache key of a TensorRT engine set and its metadata file, `engine.json` (the shared
+//! device layout: `/opt/pepper-kit/engines/<key16>/engine.json`).
+//!
+//! An engine only runs on the GPU and TensorRT version that built it, and it is only the same
+//! engine for the same model, precision and input shape: the key is the SHA-256 of the
+//! canonical JSON (keys sorted, no spaces) of `{model_sha256, tensorrt, l4t, gpu, precision,
+//! input}`, and the folder is named by its first 16 hex digits.
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::flash::image::hex;
+
+/// The precision the engine is built in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    Fp16,
+    Int8,
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Precision::Fp16 => "fp16",
+            Precision::Int8 => "int8",
+        })
+    }
+}
+
+/// Everything an engine depends on.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct KeyInputs {
+    pub model_sha256: String,
+    /// `10.3.0`: the TensorRT release (major.minor.patch).
+    pub tensorrt: String,
+    /// `36.4.3`.
+    pub l4t: String,
+    /// `Orin (nvgpu)`.
+    pub gpu: String,
+    pub precision: Precision,
+    /// `[width, height]` of the network input.
+    pub input: [u32; 2],
+}
+
+impl KeyInputs {
+    /// The canonical JSON the key hashes: object keys sorted, compact.
+    pub fn canonical_json(&self) -> String {
+        // serde_json's `Value` keeps objects in a BTreeMap (no `preserve_order`): sorted keys.
+        let v = serde_json::to_value(self).expect("key inputs serialise");
+        serde_json::to_string(&v).expect("a value serialises")
+    }
+
+    /// The 64-hex-digit key.
+    pub fn key(&self) -> String {
+        hex(&Sha256::digest(self.canonical_json().as_bytes()))
+    }
+}
+
+/// The folder name of an engine set: the key's first 16 hex digits.
+pub fn key16(key: &str) -> &str {
+    &key[..16.min(key.len())]
+}
+
+/// Latency figures of trtexec's summary, in ms; `None` where the version does not print one.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Stats {
+    pub min: Option<f64>,
+    pub mean: Option<f64>,
+    pub median: Option<f64>,
+    pub p90: Option<f64>,
+    pub p95: Option<f64>,
+    pub p99: Option<f64>,
+}
+
+/// trtexec's figures as `engine.json` keeps them.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrtexecFigures {
+    pub throughput_qps: f64,
+    pub latency_ms: Stats,
+    pub gpu_compute_ms: Stats,
+}
+
+/// `engine.json`, the shared format.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EngineJson {
+    pub key: String,
+    pub model_sha256: String,
+    pub tensorrt: String,
+    pub l4t: String,
+    pub gpu: String,
+    pub precision: Precision,
+    pub input: [u32; 2],
+    pub workspace_mib: u64,
+    pub built_unix: f64,
+    pub trtexec: TrtexecFigures,
+    pub drift: super::drift::DriftReport,
+}
+
+impl EngineJson {
+    /// The inputs this metadata says the engine was built from.
+    pub fn key_inputs(&self) -> KeyInputs {
+        KeyInputs {
+            model_sha256: self.model_sha256.clone(),
+            tensorrt: self.tensorrt.clone(),
+            l4t: self.l4t.clone(),
+            gpu: self.gpu.clone(),
+            precision: self.precision,
+            input: self.input,
+        }
+    }
+
+    /// True when the file describes an engine of exactly `inputs` (its key recomputed, not trusted).
+    pub fn matches(&self, inputs: &KeyInputs) -> bool {
+        self.key_inputs() == *inputs && self.key == inputs.key()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn inputs() -> KeyInputs {
+        KeyInputs {
+            model_sha256: "ab".repeat(32),
+            tensorrt: "10.3.0".into(),
+            l4t: "36.4.3".into(),
+            gpu: "Orin (nvgpu)".into(),
+            precision: Precision::Fp16,
+            input: [640, 384],
+        }
+    }
+
+    #[test]
+    fn the_key_hashes_the_sorted_compact_json() {
+        // Written by hand, keys in byte order: the truth does not come from serde.
+        let by_hand = format!(
+            "{{\"gpu\":\"Orin (nvgpu)\",\"input\":[640,384],\"l4t\":\"36.4.3\",\"model_sha256\":\"{}\",\"precision\":\"fp16\",\"tensorrt\":\"10.3.0\"}}",
+            "ab".repeat(32)
+        );
+        assert_eq!(inputs().canonical_json(), by_hand);
+        assert_eq!(inputs().key(), hex(&Sha256::digest(by_hand.as_bytes())));
+        assert_eq!(inputs().key().len(), 64);
+        assert_eq!(key16(&inputs().key()).len(), 16);
+    }
+
+    #[test]
+    fn every_input_changes_the_key() {
+        let base = inputs().key();
+        let mutants: Vec<KeyInputs> = vec![
+            KeyInputs { model_sha256: "cd".repeat(32), ..inputs() },
+            KeyInputs { tensorrt: "8.5.2".into(), ..inputs() },
+            KeyInputs { l4t: "36.4.4".into(), ..inputs() },
+            KeyInputs { gpu: "Xavier".into(), ..inputs() },
+            KeyInputs { precision: Precision::Int8, ..inputs() },
+            KeyInputs { input: [640, 640], ..inputs() },
+        ];
+        for m in mutants {
+            assert_ne!(m.key(), base, "{m:?}");
+        }
+    }
+}
