@@ -133,7 +133,7 @@ pub struct ModelArgs {
     pub trt_profile: Option<String>,
 }
 
-fn parse_size(s: &str) -> std::result::Result<[u32; 2], String> {
+pub(crate) fn parse_size(s: &str) -> std::result::Result<[u32; 2], String> {
     let (w, h) = s.split_once(['x', 'X', ',']).ok_or_else(|| format!("'{s}' is not WIDTHxHEIGHT"))?;
     let parse = |v: &str| v.trim().parse::<u32>().map_err(|_| format!("'{v}' is not a whole number"));
     Ok([parse(w)?, parse(h)?])
