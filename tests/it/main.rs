@@ -14,6 +14,7 @@ mod detect;
 mod flash;
 mod jetson_sim;
 mod kit;
+mod model_build;
 mod perceive;
 mod provision;
 mod provision_ros;

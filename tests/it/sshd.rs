@@ -74,7 +74,7 @@ impl Sshd {
             make_jetson(d, jetpack);
             let mounts = format!(
                 "set -e\nD={d}\nmount --bind $D/etc /etc\nmount --bind $D/opt /opt\nmount --bind $D/roothome /root\n\
-                 mount --bind $D/sbin /usr/local/sbin\nmount --bind $D/sbin /usr/local/bin\nmount --bind $D/home /home\nmount --bind $D/firmware /sys/firmware\nmount --bind $D/sysbus /sys/bus\nmount --bind $D/sysclass /sys/class\nmount --bind $D/keyrings /usr/share/keyrings\n{sshd}\n",
+                 mount --bind $D/sbin /usr/local/sbin\nmount --bind $D/sbin /usr/local/bin\nmount --bind $D/home /home\nmount --bind $D/firmware /sys/firmware\nmount --bind $D/sysbus /sys/bus\nmount --bind $D/sysclass /sys/class\nmount --bind $D/keyrings /usr/share/keyrings\nmount --bind $D/usrsrc /usr/src\n{sshd}\n",
                 d = d.display()
             );
             std::fs::write(d.join("ns.sh"), mounts).unwrap();
@@ -265,6 +265,10 @@ fn make_jetson(d: &Path, jetpack: JetPack) {
         let e = e.unwrap();
         std::fs::copy(e.path(), sbin.join(e.file_name())).unwrap();
     }
+    // JetPack's trtexec, off the PATH where JetPack puts it (/usr/src is the sim's own folder).
+    let trt = d.join("usrsrc/tensorrt/bin");
+    std::fs::create_dir_all(&trt).unwrap();
+    std::fs::copy(root().join("tests/jetson-sim/tensorrt/trtexec"), trt.join("trtexec")).unwrap();
     // What the simulated git, rosdep and catkin_make know (vendored from upstream).
     sh(Command::new("cp").arg("-a").arg(root().join("tests/jetson-sim/data/.")).arg(&data));
 }
