@@ -10,6 +10,7 @@
 
 pub mod input;
 pub mod job;
+pub mod onnxruntime;
 pub mod settings;
 pub mod sources;
 pub mod steps;

@@ -27,6 +27,11 @@ pub struct ProvisionSettings {
     /// Lock the clocks at the power mode's ceiling at boot (`jetson_clocks`); off by default,
     /// since it works against the battery budget.
     pub jetson_clocks: bool,
+    /// Install ONNX Runtime with TensorRT (the pinned onnxruntime-gpu wheel) into
+    /// /opt/pepper-kit/.venv: the `onnxruntime` step.
+    pub onnxruntime: bool,
+    /// A pins file replacing provisioning/onnxruntime.toml (a mirror's wheels, with their hashes).
+    pub onnxruntime_pins: Option<std::path::PathBuf>,
 }
 
 impl Default for ProvisionSettings {
@@ -39,6 +44,8 @@ impl Default for ProvisionSettings {
             git: BTreeMap::new(),
             prefer_binaries: true,
             jetson_clocks: false,
+            onnxruntime: false,
+            onnxruntime_pins: None,
         }
     }
 }

@@ -73,6 +73,12 @@ pub fn all() -> &'static [Step] {
         Step { id: "naoqi", title: "NAOqi driver settings and credentials", plan: naoqi, expected_min: [0, 0] },
         Step { id: "runtime", title: "runtime user, folders and unit", plan: runtime, expected_min: [0, 0] },
         Step {
+            id: "onnxruntime",
+            title: "ONNX Runtime with TensorRT (/opt/pepper-kit/.venv)",
+            plan: super::onnxruntime::plan,
+            expected_min: [2, 2],
+        },
+        Step {
             id: "ros-graph",
             title: "ROS graph at boot (master, camera, NAOqi driver)",
             plan: ros_graph,
@@ -144,7 +150,7 @@ fn file(ctx: &mut Ctx, path: &str, content: &str, mode: u32, owner: &str, group:
 }
 
 /// The plan that installs the missing packages of `names`.
-fn apt(ctx: &mut Ctx, names: &[&str]) -> Result<Plan> {
+pub(super) fn apt(ctx: &mut Ctx, names: &[&str]) -> Result<Plan> {
     let mut argv = vec!["dpkg-query", "-W", "-f", "${Package}\t${db:Status-Abbrev}\n"];
     argv.extend(names);
     let out = ctx.host.run(&argv)?;

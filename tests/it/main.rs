@@ -17,6 +17,7 @@ mod kit;
 mod model_build;
 mod perceive;
 mod provision;
+mod provision_ort;
 mod provision_ros;
 mod remote;
 mod ros;

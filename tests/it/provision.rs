@@ -90,7 +90,7 @@ fn statuses(o: &Output) -> Vec<(String, String)> {
         .collect()
 }
 
-fn status_of(o: &Output, step: &str) -> String {
+pub fn status_of(o: &Output, step: &str) -> String {
     statuses(o).into_iter().find(|(s, _)| s == step).map(|(_, st)| st).unwrap_or_else(|| "absent".into())
 }
 
@@ -517,7 +517,7 @@ fn the_simulated_systemctl_refuses_what_systemctl_refuses(jp: JetPack) {
 }
 
 /// `pepper-kit --json provision` against `s` as root with `extra` flags only.
-fn provision_bare(s: &Sshd, extra: &[&str], env: &[(&str, &str)]) -> Output {
+pub fn provision_bare(s: &Sshd, extra: &[&str], env: &[(&str, &str)]) -> Output {
     let mut args: Vec<String> = vec!["--json".into(), "provision".into()];
     args.extend(s.flags(&s.trusted_known_hosts()));
     args.extend(extra.iter().map(|a| a.to_string()));

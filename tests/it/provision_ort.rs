@@ -1,0 +1,113 @@
+//! The `onnxruntime` provision step on the simulated Jetson: a stand-in onnxruntime-gpu wheel
+//! served by the simulated curl, pinned by a pins file override with its real SHA-256; the
+//! device's python3 -m venv and pip are the simulators (tests/jetson-sim/bin/python3).
+
+use std::io::Write;
+
+use sha2::{Digest, Sha256};
+
+use super::common::{code, json_lines, stderr, stdout};
+use super::provision::{provision_bare, status_of};
+use super::sshd::Sshd;
+
+const WHEEL: &str = "onnxruntime_gpu-1.22.0-cp310-cp310-linux_aarch64.whl";
+const URL: &str = "https://pypi.example.test/jp6/cu126/onnxruntime_gpu-1.22.0-cp310-cp310-linux_aarch64.whl";
+
+/// A wheel-shaped zip with ONNX Runtime's library and TensorRT provider (placeholders).
+fn stand_in_wheel() -> Vec<u8> {
+    let mut buf = std::io::Cursor::new(Vec::new());
+    let mut z = zip::ZipWriter::new(&mut buf);
+    let opts = zip::write::SimpleFileOptions::default();
+    for name in [
+        "onnxruntime/__init__.py",
+        "onnxruntime/capi/libonnxruntime.so.1.22.0",
+        "onnxruntime/capi/libonnxruntime_providers_tensorrt.so",
+        "onnxruntime/capi/libonnxruntime_providers_cuda.so",
+    ] {
+        z.start_file(name, opts).unwrap();
+        z.write_all(b"stand-in\n").unwrap();
+    }
+    z.finish().unwrap();
+    buf.into_inner()
+}
+
+fn pins(sha: &str) -> String {
+    format!(
+        "[r36]\njetpack = \"6\"\npython = \"3.10\"\ncuda = \"12.6\"\ntensorrt = \"10.3\"\npackage = \"onnxruntime-gpu\"\n\
+         version = \"1.22.0\"\nwheel = \"{WHEEL}\"\nurl = \"{URL}\"\nsha256 = \"{sha}\"\nsource = \"a stand-in of the test\"\n"
+    )
+}
+
+#[test]
+fn onnxruntime_is_installed_only_from_the_pinned_wheel_then_left_alone() {
+    let s = Sshd::jetson();
+    s.over_usb();
+    let wheel = stand_in_wheel();
+    let sha: String = Sha256::digest(&wheel).iter().map(|b| format!("{b:02x}")).collect();
+    std::fs::create_dir_all(s.sim_state("served")).unwrap();
+    std::fs::write(s.sim_state("served").join(WHEEL), &wheel).unwrap();
+    let urls = s.sim_state("data/curl-urls.txt");
+    let mut list = std::fs::read_to_string(&urls).unwrap();
+    list.push_str(&format!("{URL}\n"));
+    std::fs::write(&urls, list).unwrap();
+    let config = s.path("pk.toml");
+    let pins_file = s.path("pins.toml");
+    std::fs::write(&config, format!("[provision]\nonnxruntime = true\nonnxruntime_pins = \"{}\"\n", pins_file.display()))
+        .unwrap();
+    let dist = s.path("opt/pepper-kit/.venv/lib/python3.10/site-packages/onnxruntime_gpu-1.22.0.dist-info");
+    let run = || provision_bare(&s, &["--config", config.to_str().unwrap()], &[]);
+
+    // Mutation: one digit of the hash changed. The download is refused and deleted, nothing installed.
+    let mut wrong = sha.clone().into_bytes();
+    wrong[10] = if wrong[10] == b'0' { b'1' } else { b'0' };
+    std::fs::write(&pins_file, pins(std::str::from_utf8(&wrong).unwrap())).unwrap();
+    let o = run();
+    assert_eq!(code(&o), 3, "{}", stdout(&o));
+    assert_eq!(status_of(&o, "onnxruntime"), "failed", "{}", stdout(&o));
+    let failed = json_lines(&o).into_iter().find(|l| l["step"] == "onnxruntime").unwrap();
+    assert!(failed.to_string().contains("computed checksum did NOT match"), "{failed}");
+    assert!(!dist.exists(), "installed despite the wrong hash");
+    assert!(!s.path(&format!("opt/pepper-kit/provisioning/{WHEEL}")).exists(), "the bad download was kept");
+    assert!(!s.sim_state("ort-tensorrt").exists());
+
+    std::fs::write(&pins_file, pins(&sha)).unwrap();
+    let o = run();
+    assert_eq!(code(&o), 0, "{}\n{}", stdout(&o), stderr(&o));
+    assert_eq!(status_of(&o, "onnxruntime"), "changed");
+    assert!(dist.is_dir());
+    assert!(s.path("opt/pepper-kit/.venv/lib/python3.10/site-packages/onnxruntime/capi/libonnxruntime.so.1.22.0").is_file());
+    assert!(s.sim_state("ort-tensorrt").exists(), "the TensorRT provider library was installed");
+    let calls = std::fs::read_to_string(s.sim_state("calls.log")).unwrap();
+    assert!(calls.contains("python3 -m venv /opt/pepper-kit/.venv"), "{calls}");
+    assert!(calls.contains("pip install --no-deps --no-index --"), "{calls}");
+    let o = run();
+    assert_eq!(code(&o), 0, "{}", stdout(&o));
+    assert_eq!(status_of(&o, "onnxruntime"), "unchanged");
+
+    // The simulated pip refuses a wheel for another Python, as pip does.
+    let mut h = s.root_host();
+    let cp38 = "/opt/pepper-kit/onnxruntime_gpu-1.16.3-cp38-cp38-linux_aarch64.whl";
+    h.write_root(cp38, &wheel, 0o644, "root", "root").unwrap();
+    let r = h.run_root(&["/opt/pepper-kit/.venv/bin/python", "-m", "pip", "install", "--no-deps", cp38]).unwrap();
+    assert_eq!(r.status, 1);
+    assert!(
+        String::from_utf8_lossy(&r.stderr)
+            .contains("ERROR: onnxruntime_gpu-1.16.3-cp38-cp38-linux_aarch64.whl is not a supported wheel on this platform."),
+        "{}",
+        r.tail(3)
+    );
+}
+
+#[test]
+fn the_shipped_jetpack_5_pin_is_refused_before_anything_is_downloaded() {
+    let s = Sshd::jetpack(super::sshd::JetPack::Five);
+    s.over_usb();
+    let config = s.path("pk.toml");
+    std::fs::write(&config, "[provision]\nonnxruntime = true\n").unwrap();
+    let o = provision_bare(&s, &["--config", config.to_str().unwrap(), "--check"], &[]);
+    let failed = json_lines(&o).into_iter().find(|l| l["step"] == "onnxruntime").unwrap();
+    assert_eq!(failed["status"], "failed", "{failed}");
+    assert!(failed.to_string().contains("older than ONNX Runtime 1.20"), "{failed}");
+    let calls = std::fs::read_to_string(s.sim_state("calls.log")).unwrap_or_default();
+    assert!(!calls.contains("jetson-ai-lab"), "{calls}");
+}
