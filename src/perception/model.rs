@@ -201,7 +201,7 @@ fn provider_missing(provider: Provider) -> Error {
     )
     .with_hint(match provider {
         Provider::Tensorrt => {
-            "install a TensorRT-enabled ONNX Runtime (on a Jetson: `pepper-kit provision` puts JetPack's onnxruntime-gpu wheel into /opt/pepper-kit/.venv), or ask for another provider"
+            "install a TensorRT-enabled ONNX Runtime (on a Jetson: `pepper-kit provision` with provision.onnxruntime = true puts the pinned onnxruntime-gpu wheel into /opt/pepper-kit/.venv), or ask for another provider"
         }
         _ => "install an ONNX Runtime built with it, or ask for another provider",
     })

@@ -66,7 +66,10 @@ pub fn pin_problems(pin: &Pin) -> Vec<String> {
     if pin.sha256.len() != 64 || !pin.sha256.bytes().all(|b| b.is_ascii_hexdigit() && !b.is_ascii_uppercase()) {
         p.push(format!("{} has no SHA-256 pinned (64 lower-case hex digits)", pin.wheel));
     }
-    if !pin.url.starts_with("https://") || super::settings::check_url(&pin.url).is_err() || !pin.url.ends_with(&pin.wheel) {
+    if !pin.url.starts_with("https://")
+        || super::settings::check_url(&pin.url).is_err()
+        || !pin.url.ends_with(&pin.wheel)
+    {
         p.push(format!("the URL {:?} is not an https link to {}", pin.url, pin.wheel));
     }
     let tag = format!("-cp{}-", pin.python.replace('.', ""));
@@ -115,7 +118,12 @@ pub fn plan(ctx: &mut Ctx) -> Result<Plan> {
             "pin a wheel with its published SHA-256 (the Jetson AI Lab index's links carry #sha256=), or build ONNX Runtime from source with --use_tensorrt and pin that",
         ));
     }
-    let dist = format!("{VENV}/lib/python{}/site-packages/{}-{}.dist-info", pin.python, pin.package.replace('-', "_"), pin.version);
+    let dist = format!(
+        "{VENV}/lib/python{}/site-packages/{}-{}.dist-info",
+        pin.python,
+        pin.package.replace('-', "_"),
+        pin.version
+    );
     if ctx.host.run(&["test", "-d", &dist])?.success() {
         return Ok(Plan::unchanged());
     }
@@ -139,7 +147,14 @@ pub fn plan(ctx: &mut Ctx) -> Result<Plan> {
             },
             Action::run(&["curl", "-fsSL", "--retry", "3", "-o", &wheel, &pin.url]),
             // A download that is not the pinned file is deleted: nothing of it gets installed.
-            Action::run(&["sh", "-c", "sha256sum --check --strict \"$1\" || { rm -f -- \"$2\"; exit 1; }", "sh", &sums, &wheel]),
+            Action::run(&[
+                "sh",
+                "-c",
+                "sha256sum --check --strict \"$1\" || { rm -f -- \"$2\"; exit 1; }",
+                "sh",
+                &sums,
+                &wheel,
+            ]),
             Action::run(&[&python, "-m", "pip", "install", "--no-deps", "--no-index", "--", &wheel]),
             Action::run(&["rm", "-f", "--", &wheel, &sums]),
         ],

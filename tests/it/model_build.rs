@@ -157,11 +157,17 @@ fn a_second_build_with_the_same_inputs_is_unchanged_and_builds_nothing() {
     assert_eq!(meta["drift"]["lost"], 0);
     assert_eq!(meta["drift"]["max_keypoint_px"], 0.0);
     assert!(meta["drift"]["people_onnx"].as_u64().unwrap() >= 6, "{meta}");
-    assert!(dir.join("TensorrtExecutionProvider_TRTKernel_graph_main_graph_5986799580881147499_0_0_fp16_sm87.engine").is_file());
+    assert!(
+        dir.join("TensorrtExecutionProvider_TRTKernel_graph_main_graph_5986799580881147499_0_0_fp16_sm87.engine")
+            .is_file()
+    );
     assert!(dir.join("trtexec.engine").is_file());
     assert_eq!(dev.active().as_deref(), Some(&key[..16]));
     let calls = dev.calls();
-    assert!(calls.contains("--memPoolSize=workspace:2048") && calls.contains("--optShapes=images:1x3x384x640"), "{calls}");
+    assert!(
+        calls.contains("--memPoolSize=workspace:2048") && calls.contains("--optShapes=images:1x3x384x640"),
+        "{calls}"
+    );
 
     let before = calls.len();
     let o = dev.build(&[]);
@@ -206,7 +212,11 @@ fn a_failing_trtexec_is_reported_with_its_log_tail_and_nothing_becomes_active() 
     let o = dev.pepper_kit(&["model", "build", "models/yolo11n-pose-dynamic.onnx"]);
     assert_eq!(code(&o), 3, "{}", stderr(&o));
     let err = stderr(&o);
-    assert!(err.contains("Could not find any implementation") && err.contains("&&&& FAILED TensorRT.trtexec [TensorRT v100300]"), "{err}");
+    assert!(
+        err.contains("Could not find any implementation")
+            && err.contains("&&&& FAILED TensorRT.trtexec [TensorRT v100300]"),
+        "{err}"
+    );
     assert_eq!(dev.active(), None);
     let engines: Vec<_> = std::fs::read_dir(dev.kit("engines")).unwrap().collect();
     assert!(engines.is_empty(), "the build folder was left behind: {engines:?}");
@@ -249,7 +259,9 @@ fn an_engine_that_drifts_or_is_too_slow_is_refused_and_the_active_one_stays() {
 
 #[test]
 fn the_simulated_trtexec_takes_only_its_versions_flags() {
-    for (jp, banner, workspace_ok) in [(JetPack::Six, "[TensorRT v100300]", false), (JetPack::Five, "[TensorRT v8502]", true)] {
+    for (jp, banner, workspace_ok) in
+        [(JetPack::Six, "[TensorRT v100300]", false), (JetPack::Five, "[TensorRT v8502]", true)]
+    {
         let dev = Device::new(jp);
         let mut host = dev.sshd.root_host();
         let m = "--onnx=/opt/pepper-kit/models/yolo11n-pose-dynamic.onnx";

@@ -52,8 +52,11 @@ fn onnxruntime_is_installed_only_from_the_pinned_wheel_then_left_alone() {
     std::fs::write(&urls, list).unwrap();
     let config = s.path("pk.toml");
     let pins_file = s.path("pins.toml");
-    std::fs::write(&config, format!("[provision]\nonnxruntime = true\nonnxruntime_pins = \"{}\"\n", pins_file.display()))
-        .unwrap();
+    std::fs::write(
+        &config,
+        format!("[provision]\nonnxruntime = true\nonnxruntime_pins = \"{}\"\n", pins_file.display()),
+    )
+    .unwrap();
     let dist = s.path("opt/pepper-kit/.venv/lib/python3.10/site-packages/onnxruntime_gpu-1.22.0.dist-info");
     let run = || provision_bare(&s, &["--config", config.to_str().unwrap()], &[]);
 
@@ -75,7 +78,9 @@ fn onnxruntime_is_installed_only_from_the_pinned_wheel_then_left_alone() {
     assert_eq!(code(&o), 0, "{}\n{}", stdout(&o), stderr(&o));
     assert_eq!(status_of(&o, "onnxruntime"), "changed");
     assert!(dist.is_dir());
-    assert!(s.path("opt/pepper-kit/.venv/lib/python3.10/site-packages/onnxruntime/capi/libonnxruntime.so.1.22.0").is_file());
+    assert!(
+        s.path("opt/pepper-kit/.venv/lib/python3.10/site-packages/onnxruntime/capi/libonnxruntime.so.1.22.0").is_file()
+    );
     assert!(s.sim_state("ort-tensorrt").exists(), "the TensorRT provider library was installed");
     let calls = std::fs::read_to_string(s.sim_state("calls.log")).unwrap();
     assert!(calls.contains("python3 -m venv /opt/pepper-kit/.venv"), "{calls}");
@@ -91,8 +96,9 @@ fn onnxruntime_is_installed_only_from_the_pinned_wheel_then_left_alone() {
     let r = h.run_root(&["/opt/pepper-kit/.venv/bin/python", "-m", "pip", "install", "--no-deps", cp38]).unwrap();
     assert_eq!(r.status, 1);
     assert!(
-        String::from_utf8_lossy(&r.stderr)
-            .contains("ERROR: onnxruntime_gpu-1.16.3-cp38-cp38-linux_aarch64.whl is not a supported wheel on this platform."),
+        String::from_utf8_lossy(&r.stderr).contains(
+            "ERROR: onnxruntime_gpu-1.16.3-cp38-cp38-linux_aarch64.whl is not a supported wheel on this platform."
+        ),
         "{}",
         r.tail(3)
     );
