@@ -244,12 +244,7 @@ pub fn build(host: &mut Host, plan: &BuildPlan, progress: &mut dyn FnMut(&str)) 
     }
     let meta = EngineJson {
         key: key.clone(),
-        model_sha256: inputs.model_sha256.clone(),
-        tensorrt: inputs.tensorrt.clone(),
-        l4t: inputs.l4t.clone(),
-        gpu: inputs.gpu.clone(),
-        precision: inputs.precision,
-        input: inputs.input,
+        inputs,
         workspace_mib: report.workspace_mib,
         built_unix: std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)

@@ -81,16 +81,13 @@ pub struct TrtexecFigures {
     pub gpu_compute_ms: Stats,
 }
 
-/// `engine.json`, the shared format.
+/// `engine.json`, the shared format: the key, the inputs it hashes (top-level fields), and
+/// how the engine was built and measured.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EngineJson {
     pub key: String,
-    pub model_sha256: String,
-    pub tensorrt: String,
-    pub l4t: String,
-    pub gpu: String,
-    pub precision: Precision,
-    pub input: [u32; 2],
+    #[serde(flatten)]
+    pub inputs: KeyInputs,
     pub workspace_mib: u64,
     pub built_unix: f64,
     pub trtexec: TrtexecFigures,
@@ -98,21 +95,9 @@ pub struct EngineJson {
 }
 
 impl EngineJson {
-    /// The inputs this metadata says the engine was built from.
-    pub fn key_inputs(&self) -> KeyInputs {
-        KeyInputs {
-            model_sha256: self.model_sha256.clone(),
-            tensorrt: self.tensorrt.clone(),
-            l4t: self.l4t.clone(),
-            gpu: self.gpu.clone(),
-            precision: self.precision,
-            input: self.input,
-        }
-    }
-
     /// True when the file describes an engine of exactly `inputs` (its key recomputed, not trusted).
     pub fn matches(&self, inputs: &KeyInputs) -> bool {
-        self.key_inputs() == *inputs && self.key == inputs.key()
+        self.inputs == *inputs && self.key == inputs.key()
     }
 }
 
@@ -142,6 +127,25 @@ mod tests {
         assert_eq!(inputs().key(), hex(&Sha256::digest(by_hand.as_bytes())));
         assert_eq!(inputs().key().len(), 64);
         assert_eq!(key16(&inputs().key()).len(), 16);
+    }
+
+    #[test]
+    fn engine_json_keeps_the_inputs_at_the_top_and_is_checked_against_its_key() {
+        let e = EngineJson {
+            key: inputs().key(),
+            inputs: inputs(),
+            workspace_mib: 2048,
+            built_unix: 1.0,
+            trtexec: TrtexecFigures::default(),
+            drift: Default::default(),
+        };
+        let v = serde_json::to_value(&e).unwrap();
+        assert_eq!((v["tensorrt"].as_str(), v["precision"].as_str()), (Some("10.3.0"), Some("fp16")));
+        assert_eq!(v["trtexec"]["latency_ms"]["p90"], serde_json::Value::Null);
+        assert!(e.matches(&inputs()));
+        // Mutation: a file whose key was not made from its inputs is not trusted.
+        assert!(!EngineJson { key: "0".repeat(64), ..e.clone() }.matches(&inputs()));
+        assert!(!e.matches(&KeyInputs { l4t: "36.4.4".into(), ..inputs() }));
     }
 
     #[test]
