@@ -8,6 +8,7 @@
 //! - [`kit`]: the kit description (components, printer, printed parts, battery);
 //! - [`bom`], [`cad`], [`battery`]: the bill of materials, the printable parts, the battery budget;
 //! - [`flash`]: flashing the Jetson (SD-card images, the L4T BSP in recovery mode);
+//! - [`engine`]: TensorRT engines on the device (cache key, trtexec, drift check, build);
 //! - [`remote`]: targets (local, SSH), sudo, facts; [`provision`]: the Jetson's provisioning steps;
 //! - [`deploy`]: releases on the Jetson: upload, atomic switch, health check, rollback;
 //! - [`ros`]: the live ROS node and its messages;
@@ -22,6 +23,7 @@ pub mod cli;
 pub mod config;
 pub mod deploy;
 pub mod doctor;
+pub mod engine;
 pub mod error;
 pub mod flash;
 pub mod kit;
