@@ -142,10 +142,33 @@ pub struct Settings {
     pub frame: crate::perception::frames::FrameSettings,
     pub ros: crate::ros::settings::RosSettings,
     /// `[provision]`: download URLs (mirrors) and the choices of `pepper-kit provision`.
-    pub provision: crate::provision::settings::ProvisionSettings,
+    #[cfg_attr(not(feature = "host"), serde(skip_serializing_if = "toml::Table::is_empty"))]
+    pub provision: host_sections::Provision,
     /// `[targets.NAME]`: Jetsons named once, for `--host NAME` of the remote commands.
     #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
-    pub targets: std::collections::BTreeMap<String, crate::remote::TargetSettings>,
+    pub targets: std::collections::BTreeMap<String, host_sections::Target>,
+}
+
+/// The technician's sections of the settings file, `[provision]` and `[targets.NAME]`: typed
+/// and checked in the host build; the robot's binary (built without the `host` feature) keeps
+/// them as written, unchecked and unused, so that one settings file serves both builds.
+#[cfg(feature = "host")]
+mod host_sections {
+    pub type Provision = crate::provision::settings::ProvisionSettings;
+    pub type Target = crate::remote::TargetSettings;
+    pub fn validate(provision: &Provision) -> Result<(), String> {
+        provision.validate()
+    }
+}
+
+/// See the host build's: here the sections are kept as written.
+#[cfg(not(feature = "host"))]
+mod host_sections {
+    pub type Provision = toml::Table;
+    pub type Target = toml::Table;
+    pub fn validate(_provision: &Provision) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 impl Settings {
@@ -184,7 +207,7 @@ impl Settings {
         self.orient.validate()?;
         self.frame.validate()?;
         self.ros.validate()?;
-        self.provision.validate()?;
+        host_sections::validate(&self.provision)?;
         Ok(())
     }
 

@@ -11,20 +11,34 @@
 //! - [`remote`]: targets (local, SSH), sudo, facts; [`provision`]: the Jetson's provisioning steps;
 //! - [`ros`]: the live ROS node and its messages;
 //! - [`bag`]: ROS1 bag files (format 2.0): reading, writing, `rosbag info`;
+//! - [`deploy`]: putting a release on the Jetson (the binary's architecture and glibc needs);
 //! - [`cli`]: the command line.
+//!
+//! The technician's parts (`kit`, `bom`, `cad`, `battery`, `flash`, `remote`, `provision`,
+//! `deploy`) are behind the `host` feature (on by default); the robot's binary is built
+//! without it (`--no-default-features`): the perception runtime, ROS, bags and the settings.
 
 pub mod bag;
+#[cfg(feature = "host")]
 pub mod battery;
+#[cfg(feature = "host")]
 pub mod bom;
+#[cfg(feature = "host")]
 pub mod cad;
 pub mod cli;
 pub mod config;
+#[cfg(feature = "host")]
+pub mod deploy;
 pub mod error;
+#[cfg(feature = "host")]
 pub mod flash;
+#[cfg(feature = "host")]
 pub mod kit;
 pub mod perception;
+#[cfg(feature = "host")]
 pub mod provision;
 pub mod recording;
+#[cfg(feature = "host")]
 pub mod remote;
 pub mod ros;
 

@@ -5,20 +5,14 @@
 //! and a failure is also reported there as `{"error": ..., "hint": ..., "exit_code": ...}`.
 
 mod bag_cmd;
-mod battery_cmd;
-mod bom_cmd;
-mod cad_cmd;
 mod config_cmd;
-mod connect;
 mod detect;
-mod facts_cmd;
-mod flash_cmd;
+#[cfg(feature = "host")]
+mod host;
 pub(crate) mod images;
-mod kit_cmd;
 mod model_cmd;
 mod output;
 mod perceive;
-mod provision_cmd;
 mod run_cmd;
 pub mod sequence;
 
@@ -69,27 +63,13 @@ pub enum Commands {
     /// Show the effective settings.
     #[command(subcommand)]
     Config(config_cmd::ConfigCommand),
-    /// The kit description: components, printer, printed parts, battery.
-    #[command(subcommand)]
-    Kit(kit_cmd::KitCommand),
-    /// The bill of materials and the budget check.
-    Bom(bom_cmd::BomArgs),
-    /// The printable parts: generate, check, camera pose.
-    #[command(subcommand)]
-    Cad(cad_cmd::CadCommand),
-    /// The external battery's runtime budget.
-    #[command(subcommand)]
-    Battery(battery_cmd::BatteryCommand),
-    /// Flash the Jetson: list drives, write an SD-card image, flash the L4T BSP in recovery mode.
-    #[command(subcommand)]
-    Flash(flash_cmd::FlashCommand),
-    /// Facts about a Jetson (local or over SSH): L4T, JetPack, power mode, RealSense link, ...
-    Facts(facts_cmd::FactsArgs),
-    /// Provision Jetsons over SSH, idempotently (--check for a dry run).
-    Provision(provision_cmd::ProvisionArgs),
     /// ROS1 bag files: summarise one.
     #[command(subcommand)]
     Bag(bag_cmd::BagCommand),
+    /// The technician's commands (not in the robot's binary).
+    #[cfg(feature = "host")]
+    #[command(flatten)]
+    Host(host::HostCommands),
 }
 
 /// Options of every command that runs the pose model.
@@ -182,14 +162,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Commands::Run(args) => run_cmd::run(args, &mut settings, &out),
         Commands::Model(cmd) => model_cmd::run(cmd, &mut settings, &out),
         Commands::Config(cmd) => config_cmd::run(cmd, &settings, &out),
-        Commands::Kit(cmd) => kit_cmd::run(cmd, &out),
-        Commands::Bom(args) => bom_cmd::run(args, &out),
-        Commands::Cad(cmd) => cad_cmd::run(cmd, &out),
-        Commands::Battery(cmd) => battery_cmd::run(cmd, &settings, &out),
-        Commands::Flash(cmd) => flash_cmd::run(cmd, &settings, &out),
-        Commands::Facts(args) => facts_cmd::run(args, &settings, &out),
-        Commands::Provision(args) => provision_cmd::run(args, &settings, &out),
         Commands::Bag(cmd) => bag_cmd::run(cmd, &settings, &out),
+        #[cfg(feature = "host")]
+        Commands::Host(cmd) => host::run(cmd, &settings, &out),
     }
 }
 
