@@ -2,7 +2,10 @@
 # Sets a Debian or Ubuntu machine up for pepper-kit, idempotently: the Debian packages of
 # tests/apt-packages.txt, and a project-local Python venv (.venv) with the wheels of
 # tests/requirements.txt (ONNX Runtime, whose libonnxruntime.so pepper-kit loads at run time, and
-# catkin_lint for the message packages).
+# catkin_lint for the message packages, cargo-zigbuild and zig for the robot's binary); the
+# Rust target aarch64-unknown-linux-gnu; and ONNX Runtime's aarch64 library in target/aarch64-ort
+# (from PyPI's manylinux aarch64 wheel, checked against tests/onnxruntime-aarch64.sha256) for the
+# robot binary's smoke test under qemu (tests/it/aarch64.rs).
 # Needs a Rust toolchain (rustup) already; uses sudo when not run as root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,4 +32,30 @@ if [ ! -x .venv/bin/python ]; then
     python3 -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/requirements.txt
-echo "setup: ready (ONNX Runtime in .venv)" >&2
+
+if command -v rustup >/dev/null 2>&1 && ! rustup target list --installed | grep -qx aarch64-unknown-linux-gnu; then
+    rustup target add aarch64-unknown-linux-gnu
+fi
+
+# ONNX Runtime for aarch64: the wheel is only unpacked (it is not this machine's), its SHA-256
+# checked first.
+ort_dir=target/aarch64-ort
+read -r ort_sha ort_wheel < tests/onnxruntime-aarch64.sha256
+ort_version=$(echo "$ort_wheel" | cut -d- -f2)
+if [ ! -f "$ort_dir/libonnxruntime.so.$ort_version" ]; then
+    mkdir -p "$ort_dir"
+    if [ ! -f "$ort_dir/$ort_wheel" ]; then
+        .venv/bin/python -m pip download --quiet --disable-pip-version-check --no-deps --only-binary=:all: \
+            --platform manylinux_2_28_aarch64 --python-version 3.11 -d "$ort_dir" "onnxruntime==$ort_version"
+    fi
+    if ! echo "$ort_sha  $ort_dir/$ort_wheel" | sha256sum --check --quiet; then
+        echo "error: $ort_dir/$ort_wheel does not have the SHA-256 of tests/onnxruntime-aarch64.sha256" >&2
+        rm -f "$ort_dir/$ort_wheel"
+        exit 3
+    fi
+    tmp=$(mktemp -d "$ort_dir/unpack.XXXXXX")
+    .venv/bin/python -m zipfile -e "$ort_dir/$ort_wheel" "$tmp"
+    mv "$tmp/onnxruntime/capi/libonnxruntime.so.$ort_version" "$ort_dir/"
+    rm -rf "$tmp" "$ort_dir/$ort_wheel"
+fi
+echo "setup: ready (ONNX Runtime in .venv, for aarch64 in $ort_dir)" >&2

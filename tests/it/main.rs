@@ -3,6 +3,7 @@
 //! RGB-D scenes, ROS1 bags against ROS's rosbag, and the kit (BOM, CAD checked by admesh and
 //! prusa-slicer, battery budget).
 
+mod aarch64;
 mod bag;
 mod bag_perceive;
 mod battery;
