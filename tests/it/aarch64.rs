@@ -232,13 +232,33 @@ fn detect_under_qemu_with_aarch64_onnx_runtime_agrees_with_this_machines_build()
     }
 }
 
+/// A missing library, and this machine's x86_64 one (what the robot would find in a wrongly
+/// copied venv): exit 3 naming it, no panic.
 #[test]
-fn detect_under_qemu_without_onnx_runtime_refuses_cleanly() {
+fn detect_under_qemu_refuses_a_missing_or_foreign_onnx_runtime() {
     let image = data("images/bus.jpg");
     let missing = root().join("target/aarch64-ort/no-such-libonnxruntime.so");
-    let out = qemu(&["--json", "detect", "--provider", "cpu", image.to_str().unwrap()], Some(&missing));
-    assert_eq!(code(&out), 3, "{}", stdout(&out));
-    let error = &json_lines(&out)[0];
-    assert!(error["error"].as_str().unwrap().contains("no-such-libonnxruntime.so"), "{error}");
-    assert!(error["hint"].is_string(), "{error}");
+    let x86 = std::fs::read_dir(root().join(".venv/lib"))
+        .unwrap()
+        .flatten()
+        .map(|d| d.path().join("site-packages/onnxruntime/capi"))
+        .find(|d| d.is_dir())
+        .expect("the project venv's onnxruntime (tests/setup.sh)");
+    let x86 = std::fs::read_dir(x86)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.file_name().unwrap().to_string_lossy().starts_with("libonnxruntime.so."))
+        .expect("libonnxruntime.so.* in the venv");
+    assert_eq!(elf_requirements(&std::fs::read(&x86).unwrap()).unwrap().machine, Machine::X86_64);
+    for lib in [&missing, &x86] {
+        let lib = lib.to_str().unwrap();
+        let out =
+            qemu(&["--json", "detect", "--provider", "cpu", "--onnxruntime-lib", lib, image.to_str().unwrap()], None);
+        assert_eq!(code(&out), 3, "{lib}: {}{}", stdout(&out), stderr(&out));
+        let error = &json_lines(&out)[0];
+        assert!(error["error"].as_str().unwrap().contains(lib), "{error}");
+        assert!(error["hint"].is_string(), "{error}");
+        assert!(!stderr(&out).contains("panicked"), "{}", stderr(&out));
+    }
 }
