@@ -17,6 +17,10 @@ if ! rustup target list --installed 2>/dev/null | grep -qx aarch64-unknown-linux
     echo "error: the Rust target aarch64-unknown-linux-gnu is not installed: run bash tests/setup.sh first" >&2
     exit 3
 fi
+# zig compiles the C code too (OpenSSL, ring) against glibc 2.31's headers: no other compiler
+# from the environment.
+unset CC_aarch64_unknown_linux_gnu CXX_aarch64_unknown_linux_gnu AR_aarch64_unknown_linux_gnu \
+    CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_LINKER
 # cargo-zigbuild finds zig as `python3 -m ziglang`: the venv's python3 first.
 export PATH="$PWD/.venv/bin:$PATH"
 cargo zigbuild --release --target aarch64-unknown-linux-gnu.2.31 --no-default-features "$@" >&2
