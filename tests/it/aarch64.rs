@@ -46,10 +46,46 @@ fn aarch64_ort() -> PathBuf {
     lib.unwrap_or_else(|| panic!("no libonnxruntime.so.* in {}: run bash tests/setup.sh", dir.display()))
 }
 
-/// Runs the robot's binary under qemu at the repository root.
+/// An arm64 kernel's /proc/cpuinfo (arch/arm64/kernel/cpuinfo.c's layout) for a Jetson Orin's
+/// Cortex-A78AE (implementer 0x41 Arm, part 0xd42), one block per CPU of this machine. qemu 7.2
+/// passes the host's x86 /proc/cpuinfo through, and ONNX Runtime's cpuinfo dereferences NULL
+/// on a file without ARM fields: the detect runs see this one, bound over /proc/cpuinfo.
+fn arm_cpuinfo() -> &'static Path {
+    static FILE: OnceLock<PathBuf> = OnceLock::new();
+    FILE.get_or_init(|| {
+        let cpus = std::fs::read_dir("/sys/devices/system/cpu")
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().strip_prefix("cpu").is_some_and(|n| n.parse::<u32>().is_ok()))
+            .count();
+        let text: String = (0..cpus)
+            .map(|i| {
+                format!(
+                    "processor\t: {i}\nBogoMIPS\t: 62.50\nFeatures\t: fp asimd evtstrm aes pmull sha1 sha2 crc32 atomics \
+                     fphp asimdhp cpuid asimdrdm lrcpc dcpop asimddp uscat ilrcpc flagm paca pacg\nCPU implementer\t: 0x41\n\
+                     CPU architecture: 8\nCPU variant\t: 0x0\nCPU part\t: 0xd42\nCPU revision\t: 1\n\n"
+                )
+            })
+            .collect();
+        let path = root().join("target/aarch64-ort/cpuinfo");
+        std::fs::write(&path, text).unwrap();
+        path
+    })
+}
+
+/// Runs the robot's binary under qemu at the repository root; with `ort`, in a mount namespace
+/// that shows [`arm_cpuinfo`] as /proc/cpuinfo.
 fn qemu(args: &[&str], ort: Option<&Path>) -> Output {
     require_tool("qemu-aarch64-static", "qemu-user-static");
-    let mut cmd = Command::new("qemu-aarch64-static");
+    let mut cmd = match ort {
+        Some(_) => {
+            let mut c = Command::new("unshare");
+            c.args(["-m", "--propagation", "private", "sh", "-c", "mount --bind \"$0\" /proc/cpuinfo && exec \"$@\""]);
+            c.arg(arm_cpuinfo()).arg("qemu-aarch64-static");
+            c
+        }
+        None => Command::new("qemu-aarch64-static"),
+    };
     cmd.args(["-L", SYSROOT]).arg(binary()).args(args).current_dir(root());
     cmd.env_remove("PEPPER_KIT_CONFIG").env_remove("VIRTUAL_ENV").env_remove("ORT_DYLIB_PATH");
     if let Some(lib) = ort {
@@ -214,7 +250,8 @@ fn number(v: &Value) -> f64 {
 fn detect_under_qemu_with_aarch64_onnx_runtime_agrees_with_this_machines_build() {
     let image = data("images/bus.jpg");
     let image = image.to_str().unwrap();
-    let args = ["--json", "detect", "--provider", "cpu", image];
+    // A small input keeps the emulated run short; both builds get the same.
+    let args = ["--json", "detect", "--provider", "cpu", "--imgsz", "320x320", image];
     let host = run(&args);
     assert_eq!(code(&host), 0, "{}", stderr(&host));
     let robot = qemu(&args, Some(&aarch64_ort()));
