@@ -11,25 +11,40 @@
 //! - [`engine`]: TensorRT engines on the device (cache key, trtexec, drift check, build);
 //! - [`remote`]: targets (local, SSH), sudo, facts; [`provision`]: the Jetson's provisioning steps;
 //! - [`deploy`]: releases on the Jetson: upload, atomic switch, health check, rollback;
+//! - [`doctor`]: checking a running kit end to end;
 //! - [`ros`]: the live ROS node and its messages;
 //! - [`bag`]: ROS1 bag files (format 2.0): reading, writing, `rosbag info`;
 //! - [`cli`]: the command line.
+//!
+//! The technician's parts (`kit`, `bom`, `cad`, `battery`, `flash`, `remote`, `provision`,
+//! `deploy`, `doctor`, `engine`) are behind the `host` feature (on by default); the robot's binary is built
+//! without it (`--no-default-features`): the perception runtime, ROS, bags and the settings.
 
 pub mod bag;
+#[cfg(feature = "host")]
 pub mod battery;
+#[cfg(feature = "host")]
 pub mod bom;
+#[cfg(feature = "host")]
 pub mod cad;
 pub mod cli;
 pub mod config;
+#[cfg(feature = "host")]
 pub mod deploy;
+#[cfg(feature = "host")]
 pub mod doctor;
+#[cfg(feature = "host")]
 pub mod engine;
 pub mod error;
+#[cfg(feature = "host")]
 pub mod flash;
+#[cfg(feature = "host")]
 pub mod kit;
 pub mod perception;
+#[cfg(feature = "host")]
 pub mod provision;
 pub mod recording;
+#[cfg(feature = "host")]
 pub mod remote;
 pub mod ros;
 

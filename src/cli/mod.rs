@@ -5,22 +5,14 @@
 //! and a failure is also reported there as `{"error": ..., "hint": ..., "exit_code": ...}`.
 
 mod bag_cmd;
-mod battery_cmd;
-mod bom_cmd;
-mod cad_cmd;
 mod config_cmd;
-mod connect;
-mod deploy_cmd;
 mod detect;
-mod doctor_cmd;
-mod facts_cmd;
-mod flash_cmd;
+#[cfg(feature = "host")]
+mod host;
 pub(crate) mod images;
-mod kit_cmd;
 mod model_cmd;
 mod output;
 mod perceive;
-mod provision_cmd;
 mod run_cmd;
 pub mod sequence;
 
@@ -71,31 +63,13 @@ pub enum Commands {
     /// Show the effective settings.
     #[command(subcommand)]
     Config(config_cmd::ConfigCommand),
-    /// The kit description: components, printer, printed parts, battery.
-    #[command(subcommand)]
-    Kit(kit_cmd::KitCommand),
-    /// The bill of materials and the budget check.
-    Bom(bom_cmd::BomArgs),
-    /// The printable parts: generate, check, camera pose.
-    #[command(subcommand)]
-    Cad(cad_cmd::CadCommand),
-    /// The external battery's runtime budget.
-    #[command(subcommand)]
-    Battery(battery_cmd::BatteryCommand),
-    /// Flash the Jetson: list drives, write an SD-card image, flash the L4T BSP in recovery mode.
-    #[command(subcommand)]
-    Flash(flash_cmd::FlashCommand),
-    /// Facts about a Jetson (local or over SSH): L4T, JetPack, power mode, RealSense link, ...
-    Facts(facts_cmd::FactsArgs),
-    /// Provision Jetsons over SSH, idempotently (--check for a dry run).
-    Provision(provision_cmd::ProvisionArgs),
-    /// Check a running kit end to end: each check passes, fails with the fix, or is skipped with why.
-    Doctor(doctor_cmd::DoctorArgs),
-    /// Deploy a release to the Jetson: upload, atomic switch, health check, rollback when unhealthy.
-    Deploy(deploy_cmd::DeployArgs),
     /// ROS1 bag files: summarise one.
     #[command(subcommand)]
     Bag(bag_cmd::BagCommand),
+    /// The technician's commands (not in the robot's binary).
+    #[cfg(feature = "host")]
+    #[command(flatten)]
+    Host(host::HostCommands),
 }
 
 /// Options of every command that runs the pose model.
@@ -127,7 +101,7 @@ pub struct ModelArgs {
     pub engine_cache: Option<PathBuf>,
     /// TensorRT: build the engine in this precision [default: fp16 (onnxruntime.tensorrt.fp16/int8)].
     #[arg(long, value_enum, value_name = "PRECISION")]
-    pub trt_precision: Option<crate::engine::key::Precision>,
+    pub trt_precision: Option<crate::config::Precision>,
     /// TensorRT: the INT8 calibration table's file name, in the engine cache folder.
     #[arg(long, value_name = "NAME")]
     pub trt_calib_table: Option<String>,
@@ -173,7 +147,7 @@ impl ModelArgs {
             trt.engine_cache = Some(dir.clone());
         }
         if let Some(p) = self.trt_precision {
-            trt.int8 = p == crate::engine::key::Precision::Int8;
+            trt.int8 = p == crate::config::Precision::Int8;
             trt.fp16 = true;
         }
         if let Some(t) = &self.trt_calib_table {
@@ -230,16 +204,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Commands::Run(args) => run_cmd::run(args, &mut settings, &out),
         Commands::Model(cmd) => model_cmd::run(cmd, &mut settings, &out),
         Commands::Config(cmd) => config_cmd::run(cmd, &settings, &out),
-        Commands::Kit(cmd) => kit_cmd::run(cmd, &out),
-        Commands::Bom(args) => bom_cmd::run(args, &out),
-        Commands::Cad(cmd) => cad_cmd::run(cmd, &out),
-        Commands::Battery(cmd) => battery_cmd::run(cmd, &settings, &out),
-        Commands::Flash(cmd) => flash_cmd::run(cmd, &settings, &out),
-        Commands::Facts(args) => facts_cmd::run(args, &settings, &out),
-        Commands::Provision(args) => provision_cmd::run(args, &settings, &out),
-        Commands::Doctor(args) => doctor_cmd::run(args, &settings, &out),
-        Commands::Deploy(args) => deploy_cmd::run(args, &settings, &out),
         Commands::Bag(cmd) => bag_cmd::run(cmd, &settings, &out),
+        #[cfg(feature = "host")]
+        Commands::Host(cmd) => host::run(cmd, &settings, &out),
     }
 }
 

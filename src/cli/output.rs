@@ -50,6 +50,7 @@ impl Output {
 
 /// Writes `text` to `path` whole, through `PATH.part` and a rename: an interrupted run leaves
 /// no half-written file.
+#[cfg(feature = "host")]
 pub fn write_text_atomic(path: &std::path::Path, text: &str) -> crate::error::Result<()> {
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".part");

@@ -11,22 +11,7 @@ use sha2::{Digest, Sha256};
 
 use crate::flash::image::hex;
 
-/// The precision the engine is built in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Precision {
-    Fp16,
-    Int8,
-}
-
-impl std::fmt::Display for Precision {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Precision::Fp16 => "fp16",
-            Precision::Int8 => "int8",
-        })
-    }
-}
+pub use crate::config::Precision;
 
 /// Everything an engine depends on.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -349,4 +349,3 @@ fn an_unreachable_host_is_exit_3_with_every_check_skipped() {
     assert!(check(&all, "ssh")["why"].as_str().unwrap().contains("cannot connect"), "{}", stdout(&o));
     assert!(all.iter().skip(1).all(|c| c["outcome"] == "skip" && c["why"] == "the Jetson cannot be reached"));
 }
-

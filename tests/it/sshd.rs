@@ -14,6 +14,8 @@ pub struct Sshd {
     pub dir: tempfile::TempDir,
     pub port: u16,
     child: Child,
+    /// Processes standing in for services' main processes ([`Sshd::mark_service_active`]).
+    stand_ins: std::sync::Mutex<Vec<Child>>,
 }
 
 fn sh(cmd: &mut Command) {
@@ -86,7 +88,7 @@ impl Sshd {
         } else {
             Command::new("sh").args(["-c", &sshd]).spawn().unwrap()
         };
-        let s = Sshd { dir, port, child };
+        let s = Sshd { dir, port, child, stand_ins: Default::default() };
         let t0 = Instant::now();
         while TcpStream::connect(("127.0.0.1", port)).is_err() {
             assert!(t0.elapsed() < Duration::from_secs(15), "sshd did not start: {}", s.log());
@@ -142,8 +144,10 @@ impl Sshd {
     pub fn mark_service_active(&self, unit: &str, active: bool) {
         std::fs::create_dir_all(self.sim_state("services")).unwrap();
         let state = if active {
-            let stand_in = std::process::Command::new("sleep").arg("86400").spawn().expect("sleep");
-            format!("active {}\n", stand_in.id())
+            let stand_in = Command::new("sleep").arg("86400").spawn().expect("sleep");
+            let state = format!("active {}\n", stand_in.id());
+            self.stand_ins.lock().unwrap().push(stand_in);
+            state
         } else {
             "inactive\n".to_string()
         };
@@ -193,6 +197,10 @@ impl Drop for Sshd {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+        for mut p in self.stand_ins.lock().unwrap().drain(..) {
+            let _ = p.kill();
+            let _ = p.wait();
+        }
         // The simulated services' main processes outlive the sshd (they are detached, as a
         // unit's are): stop them with their Jetson.
         for e in std::fs::read_dir(self.sim_state("services")).into_iter().flatten().flatten() {
