@@ -8,6 +8,7 @@
 //! a staging folder the next deploy removes; after the switch, it rolls back like a failed
 //! health check. One deploy at a time per Jetson.
 
+use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -15,6 +16,7 @@ use serde::Serialize;
 
 use super::arch::check_binary_for;
 use super::bundle::{Bundle, ReleaseInfo, parse_version, release_name};
+use super::elf::{check_runs_on, elf_requirements};
 use super::health::{Expectation, Probe, Verdict, judge};
 use super::layout::{
     CURRENT, KIT, PREVIOUS, RELEASES, Release, SERVICE, STAGING_PREFIX, STATUS_FILE, UNIT_PATH, is_release_name,
@@ -80,11 +82,28 @@ pub fn parse_df_avail(text: &str) -> Option<u64> {
     text.lines().nth(1)?.split_whitespace().nth(3)?.parse().ok()
 }
 
+/// `glibc 2.31` (getconf GNU_LIBC_VERSION) as `(2, 31)`.
+pub fn parse_libc_version(text: &str) -> Option<(u32, u32)> {
+    let v = text.trim().strip_prefix("glibc ")?;
+    let (major, minor) = v.split_once('.')?;
+    Some((major.parse().ok()?, minor.split('.').next()?.parse().ok()?))
+}
+
 /// Refuses a device the bundle cannot go on: another architecture, too little space on /opt,
 /// or a runtime unit not (yet) installed by `provision` in the form deploy switches.
 pub fn preflight(host: &mut Host, bundle: &Bundle, binary_name: &str) -> Result<()> {
     let arch = user(host, "uname -m", &["uname", "-m"])?.stdout_str();
     check_binary_for(&bundle.binary().data, binary_name, &arch)?;
+    // The C library the binary was linked against must not be newer than the device's: a binary
+    // linked on Debian 12 (glibc 2.36) does not start on JetPack 5 (Ubuntu 20.04, glibc 2.31).
+    let libc = user(host, "getconf GNU_LIBC_VERSION", &["getconf", "GNU_LIBC_VERSION"])?.stdout_str();
+    let device_glibc = parse_libc_version(&libc).ok_or_else(|| {
+        Error::runtime(format!("getconf GNU_LIBC_VERSION on {}", host.name()), format!("unreadable output {libc:?}"))
+    })?;
+    let mut info = elf_requirements(&bundle.binary().data).map_err(|e| Error::input(Path::new(binary_name), e))?;
+    info.name = binary_name.to_string();
+    check_runs_on(&info, &arch, device_glibc)
+        .map_err(|e| Error::input(Path::new(binary_name), e).with_hint("build it with tests/cross-build.sh"))?;
     let df = user(host, "df /opt", &["df", "-P", "-B1", "--", "/opt"])?;
     let avail = parse_df_avail(&String::from_utf8_lossy(&df.stdout))
         .ok_or_else(|| Error::runtime(format!("df /opt on {}", host.name()), "unreadable output"))?;
@@ -485,6 +504,15 @@ pub fn status(host: &mut Host) -> Result<DeviceStatus> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn getconfs_glibc_line_is_read() {
+        assert_eq!(parse_libc_version("glibc 2.31\n"), Some((2, 31)));
+        assert_eq!(parse_libc_version("glibc 2.35"), Some((2, 35)));
+        assert_eq!(parse_libc_version("glibc 2.39.9000"), Some((2, 39)));
+        assert_eq!(parse_libc_version("musl"), None);
+        assert_eq!(parse_libc_version(""), None);
+    }
 
     #[test]
     fn df_gives_the_available_bytes() {

@@ -150,17 +150,13 @@ fn the_robot_binary_is_aarch64_needs_glibc_2_31_at_most_and_no_libssl() {
     }
 }
 
-/// The mutation: the same kind of program linked by Debian 12's aarch64 gcc (glibc 2.36)
-/// instead of zig at 2.31 needs GLIBC_2.34 (pthread_create moved into libc) and is refused for
-/// JetPack 5, though it runs here (qemu gives it the 2.36 sysroot) and on JetPack 6.
-#[test]
-fn a_program_linked_by_debians_cross_gcc_is_refused_for_jetpack_5() {
+/// A small threaded Rust program for aarch64 linked by Debian 12's cross gcc (glibc 2.36), in `dir`.
+pub fn gcc_linked_program(dir: &Path) -> PathBuf {
     require_tool("aarch64-linux-gnu-gcc", "gcc-aarch64-linux-gnu");
-    let dir = tempfile::tempdir().unwrap();
-    let src = dir.path().join("threads.rs");
+    let src = dir.join("threads.rs");
     std::fs::write(&src, "fn main() { let t = std::thread::spawn(|| 6 * 7); println!(\"{}\", t.join().unwrap()); }\n")
         .unwrap();
-    let exe = dir.path().join("threads");
+    let exe = dir.join("threads");
     let built = Command::new("rustc")
         .args([
             "--edition",
@@ -176,6 +172,16 @@ fn a_program_linked_by_debians_cross_gcc_is_refused_for_jetpack_5() {
         .output()
         .expect("rustc runs");
     assert!(built.status.success(), "rustc: {}", stderr(&built));
+    exe
+}
+
+/// The mutation: the same kind of program linked by Debian 12's aarch64 gcc (glibc 2.36)
+/// instead of zig at 2.31 needs GLIBC_2.34 (pthread_create moved into libc) and is refused for
+/// JetPack 5, though it runs here (qemu gives it the 2.36 sysroot) and on JetPack 6.
+#[test]
+fn a_program_linked_by_debians_cross_gcc_is_refused_for_jetpack_5() {
+    let dir = tempfile::tempdir().unwrap();
+    let exe = gcc_linked_program(dir.path());
 
     let info = elf_requirements(&std::fs::read(&exe).unwrap()).unwrap();
     assert_eq!(info.machine, Machine::Aarch64);

@@ -438,6 +438,36 @@ fn an_x86_64_binary_is_refused_by_an_aarch64_jetson_before_anything_is_written()
     assert!(!s.path("opt/pepper-kit/releases").exists(), "nothing written");
 }
 
+/// A binary linked against a newer glibc than the device's is refused before anything is written:
+/// Debian 12's cross gcc gives GLIBC_2.34, which JetPack 5 (glibc 2.31, the simulated getconf)
+/// lacks and JetPack 6 (2.35) has.
+#[test]
+fn a_binary_needing_a_newer_glibc_than_the_jetsons_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let exe = super::aarch64::gcc_linked_program(dir.path());
+    for (jp, refused) in [(JetPack::Five, true), (JetPack::Six, false)] {
+        let s = Sshd::jetpack(jp);
+        let kh = s.trusted_known_hosts();
+        let mut a: Vec<String> = ["--json", "deploy", "--yes", "--binary", exe.to_str().unwrap(), "--model"]
+            .iter()
+            .map(|x| x.to_string())
+            .collect();
+        a.push(model().to_str().unwrap().to_string());
+        a.extend(s.flags(&kh));
+        let o = super::common::run(&a.iter().map(String::as_str).collect::<Vec<_>>());
+        let e = error_of(&o);
+        assert_ne!(code(&o), 0, "{jp:?}: {}", stderr(&o));
+        if refused {
+            assert_eq!(code(&o), 2, "{}", stderr(&o));
+            assert!(e.contains("GLIBC_2.34") || e.contains("glibc 2.34"), "{e}");
+            assert!(e.contains("glibc 2.31"), "{e}");
+        } else {
+            assert!(!e.contains("glibc"), "JetPack 6 has glibc 2.35: {e}");
+        }
+        assert!(!s.path("opt/pepper-kit/releases").exists(), "nothing written");
+    }
+}
+
 /// The simulated systemctl runs a unit for real and fails it as systemd does; journalctl and
 /// uname refuse what theirs refuse.
 #[test]
