@@ -243,7 +243,12 @@ fn under_load_needs_the_runtime_processing_and_reports_its_rate() {
         "{err}"
     );
 
-    // Running, but no status file.
+    // Running, but no status file: the runtime's unit installed (as provision does) and active.
+    std::fs::copy(
+        super::common::root().join("provisioning/systemd/pepper-kit.service"),
+        s.path("etc/systemd/system/pepper-kit.service"),
+    )
+    .unwrap();
     s.mark_service_active("pepper-kit.service", true);
     let (_, code, err) = measure(&args);
     assert_eq!(code, 3, "{err}");
