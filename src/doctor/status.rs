@@ -2,8 +2,6 @@
 //! brief): what `pepper-kit run` rewrites about once a second, read here by `doctor` and
 //! `battery measure --under-load`.
 
-use serde::{Deserialize, Serialize};
-
 /// Where `pepper-kit run` keeps its status on the Jetson.
 pub const STATUS_PATH: &str = "/run/pepper-kit/status.json";
 
@@ -20,22 +18,8 @@ pub const CAMERA_HZ: f64 = 30.0;
 /// 30 Hz (the rates are over a few seconds, so a short hiccup does not drop below it).
 pub const MIN_PROCESSED_HZ: f64 = 25.0;
 
-/// `status.json` as the runtime writes it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RuntimeStatus {
-    pub version: String,
-    pub pid: u32,
-    pub started_unix: f64,
-    pub updated_unix: f64,
-    pub input_hz: f64,
-    pub processed_hz: f64,
-    pub frames_in: u64,
-    pub frames_processed: u64,
-    pub drops: u64,
-    pub people: u32,
-    pub provider: String,
-    pub last_error: Option<String>,
-}
+/// `status.json` as the runtime writes it (one definition, the writer's).
+pub use crate::ros::status_file::StatusFile as RuntimeStatus;
 
 /// Parses the status file; the error says what is wrong with it.
 pub fn parse(text: &str) -> Result<RuntimeStatus, String> {
