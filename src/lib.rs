@@ -20,6 +20,7 @@
 //! `deploy`, `doctor`, `engine`) are behind the `host` feature (on by default); the robot's binary is built
 //! without it (`--no-default-features`): the perception runtime, ROS, bags and the settings.
 
+pub mod atomic;
 pub mod bag;
 #[cfg(feature = "host")]
 pub mod battery;

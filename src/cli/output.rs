@@ -48,16 +48,9 @@ impl Output {
     }
 }
 
-/// Writes `text` to `path` whole, through `PATH.part` and a rename: an interrupted run leaves
-/// no half-written file.
+/// Writes `text` to `path` whole ([`crate::atomic::write`]): an interrupted run leaves no
+/// half-written file.
 #[cfg(feature = "host")]
 pub fn write_text_atomic(path: &std::path::Path, text: &str) -> crate::error::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".part");
-    let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, text).map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::io(path, e)
-    })
+    crate::atomic::write(path, text.as_bytes()).map_err(|(at, e)| Error::io(at, e))
 }

@@ -134,15 +134,13 @@ pub fn unix_now() -> f64 {
 /// Writes `value` as JSON to a temporary name beside `path`, then renames it over `path`.
 pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_vec(value).map_err(|e| Error::runtime(path.display().to_string(), e.to_string()))?;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-    std::fs::write(&tmp, &text).map_err(|e| {
-        Error::io(&tmp, e)
-            .with_hint("the status file's folder must exist and be writable (RuntimeDirectory= of the unit)")
-    })?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::io(path, e)
+    crate::atomic::write(path, &text).map_err(|(at, e)| {
+        let e = Error::io(&at, e);
+        if at == path {
+            e
+        } else {
+            e.with_hint("the status file's folder must exist and be writable (RuntimeDirectory= of the unit)")
+        }
     })
 }
 
