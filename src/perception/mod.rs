@@ -18,6 +18,7 @@ pub mod decode;
 pub mod depth;
 pub mod fov;
 pub mod frames;
+pub mod head;
 pub mod kalman;
 pub mod keypoints;
 pub mod letterbox;
