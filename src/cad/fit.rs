@@ -325,5 +325,46 @@ fn camera_checks(kit: &Kit) -> Vec<FitCheck> {
             cam.tripod_max_insertion_mm
         ),
     ));
+    out.push(saddle_on_crown(kit, &l, &mesh));
     out
+}
+
+/// The pad's thickness may vary this much under the saddle: the foam takes up a quarter of
+/// its 1.1 mm (3M's VHB 5952 is made for curved, irregular surfaces).
+const PAD_CONFORM_MM: f64 = 0.25;
+
+/// The saddle rests on Pepper's crown (the head's data, not the saddle's design radius): under
+/// a grid over the footprint, the gap from the mesh's underside to the crown's sphere equals
+/// the pad's thickness within what the foam takes up, and never goes below zero.
+fn saddle_on_crown(kit: &Kit, l: &MountLayout, mesh: &TriMesh) -> FitCheck {
+    let h = &kit.head;
+    let [tx, tz] = h.crown_top_m.map(|v| v * 1000.0);
+    let centre = nalgebra::Point3::new(tx, 0.0, tz - h.crown_radius_mm);
+    let to_head = super::layout::mount_in_head_mm(kit);
+    let f = &l.saddle_footprint;
+    let keep_out = kit.mount.tripod_counterbore_diameter_mm / 2.0 + 1.0;
+    let pad = kit.mount.pad_thickness_mm;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for i in 0..=6 {
+        for j in 0..=6 {
+            let x = f.min[0] + 0.5 + (f.max[0] - f.min[0] - 1.0) * i as f64 / 6.0;
+            let y = f.min[1] + 0.5 + (f.max[1] - f.min[1] - 1.0) * j as f64 / 6.0;
+            if (x - l.tripod[0]).hypot(y - l.tripod[1]) < keep_out {
+                continue;
+            }
+            let from = f.min[2] - 2.0;
+            let z = from + free_run(mesh, |z| [x, y, z], from, 0.5);
+            let gap = ((to_head * nalgebra::Point3::new(x, y, z)) - centre).norm() - h.crown_radius_mm;
+            lo = lo.min(gap);
+            hi = hi.max(gap);
+        }
+    }
+    check(
+        "saddle_fits_crown",
+        lo >= 0.0 && lo >= pad - PAD_CONFORM_MM && hi <= pad + PAD_CONFORM_MM,
+        format!(
+            "the saddle stands {lo:.2}-{hi:.2} mm off the {:.0} mm crown (head.crown_radius_mm) for a {pad} mm pad (it takes up +-{PAD_CONFORM_MM} mm)",
+            h.crown_radius_mm
+        ),
+    )
 }

@@ -227,8 +227,12 @@ pub struct MountLayout {
     pub m3_holes: [[f64; 2]; 2],
     /// The 1/4-20 thread of the camera `[x, y]` (axis along z through the base).
     pub tripod: [f64; 2],
-    /// Head screw centres `[x, y]` (axes along z through the tab).
-    pub head_screws: [[f64; 2]; 2],
+    /// The saddle under the base: the base's footprint from `saddle_bottom_z` up to the base,
+    /// less the crown (a sphere) grown by the adhesive pad.
+    pub saddle_footprint: Aabb,
+    /// The crown's sphere in the mount frame: centre (mm) and radius grown by the pad (mm).
+    pub crown_centre: [f64; 3],
+    pub crown_radius_with_pad: f64,
     /// Side gussets between the tab and the upright: `(y_min, y_max)` each.
     pub gussets: [[f64; 2]; 2],
 }
@@ -246,19 +250,63 @@ impl MountLayout {
         // The mount's own design values: the fit checks hold them against the camera's data.
         let s = m.camera_screw_spacing_mm / 2.0;
         let hz = bt + m.camera_screw_height_mm;
-        let hx = -(ut + m.tab_length_mm / 2.0);
-        let hs = m.head_screw_spacing_mm / 2.0;
         let g = m.base_thickness_mm / 2.0;
+        // The saddle: the design's sphere (saddle_radius_mm) seen from the mount frame.
+        let head = mount_in_head_mm(kit);
+        let r = m.saddle_radius_mm + m.pad_thickness_mm;
+        let top = kit.head.crown_top_m.map(|v| v * 1000.0);
+        let centre = head.inverse() * nalgebra::Point3::new(top[0], 0.0, top[1] - m.saddle_radius_mm);
+        // Lowest point of the sphere's upper cap under the base's footprint (its corners).
+        let lowest = [base.min[0], base.max[0]]
+            .into_iter()
+            .flat_map(|x| [-hw, hw].map(|y| (x, y)))
+            .map(|(x, y)| {
+                let h2 = r * r - (x - centre.x).powi(2) - (y - centre.y).powi(2);
+                centre.z + h2.max(0.0).sqrt()
+            })
+            .fold(f64::INFINITY, f64::min);
+        let saddle_footprint = Aabb::new([base.min[0], -hw, lowest - 1.0], [base.max[0], hw, 0.01]);
         MountLayout {
             base,
             upright,
             camera,
             m3_holes: [[-s, hz], [s, hz]],
             tripod: [cd - m.tripod_hole_from_front_mm, 0.0],
-            head_screws: [[hx, -hs], [hx, hs]],
+            saddle_footprint,
+            crown_centre: [centre.x, centre.y, centre.z],
+            crown_radius_with_pad: r,
             gussets: [[-hw, -hw + g], [hw - g, hw]],
         }
     }
+}
+
+/// The mount frame in Pepper's `Head` frame, in millimetres: the base's middle sits
+/// `saddle_min_thickness_mm + pad_thickness_mm` over the crown's top (`head.crown_top_m`),
+/// pitched down by `tilt_deg` about y.
+pub fn mount_in_head_mm(kit: &Kit) -> nalgebra::Isometry3<f64> {
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    let m = &kit.mount;
+    let mid = (m.tab_length_mm + m.upright_thickness_mm + kit.camera.size_mm[0]) / 2.0
+        - (m.tab_length_mm + m.upright_thickness_mm);
+    let [x, z] = kit.head.crown_top_m.map(|v| v * 1000.0);
+    let lift = Translation3::new(x, 0.0, z + m.saddle_min_thickness_mm + m.pad_thickness_mm);
+    let tilt = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), m.tilt_deg.to_radians());
+    Isometry3::from_parts(lift, tilt) * Isometry3::translation(-mid, 0.0, 0.0)
+}
+
+/// The nominal pose of `camera_link` in Pepper's `Head` frame (metres): the mount on the
+/// crown ([`mount_in_head_mm`]) composed with [`camera_pose`]. What `calibrate` holds a
+/// measured pose against.
+pub fn camera_in_head(kit: &Kit) -> nalgebra::Isometry3<f64> {
+    let p = camera_pose(kit);
+    let [r, pi, y] = p.rpy_rad;
+    let [tx, ty, tz] = p.translation_m.map(|v| v * 1000.0);
+    let in_mount = nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(tx, ty, tz),
+        nalgebra::UnitQuaternion::from_euler_angles(r, pi, y),
+    );
+    let mm = mount_in_head_mm(kit) * in_mount;
+    nalgebra::Isometry3::from_parts((mm.translation.vector / 1000.0).into(), mm.rotation)
 }
 
 /// The nominal pose of the camera's `camera_link` relative to the mount frame.

@@ -22,7 +22,7 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::kit::Kit;
-pub use layout::{CameraPose, camera_pose};
+pub use layout::{CameraPose, camera_in_head, camera_pose, mount_in_head_mm};
 pub use mesh::{MeshReport, TriMesh};
 pub use parts::PartName;
 

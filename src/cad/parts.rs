@@ -10,6 +10,8 @@ use crate::kit::Kit;
 
 /// Facets on a full circle.
 const SEGMENTS: u32 = 48;
+/// Segments around the crown's sphere: its facets stay within 0.02 mm of a 105 mm sphere.
+const SPHERE_SEGMENTS: u32 = 160;
 
 /// The printed parts, in build order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -81,7 +83,11 @@ pub fn camera_mount_solid(kit: &Kit) -> Manifold {
         // Triangle in the x-z plane: extrude along z, turn z into -y, move to [y0, y1].
         Manifold::extrude(&[poly], y1 - y0, 0, 0.0, 1.0, 1.0).rotate(90.0, 0.0, 0.0).translate(0.0, y1, 0.0)
     });
-    let body = union_all([cuboid(&l.base), cuboid(&l.upright)].into_iter().chain(gussets));
+    // The saddle: the footprint under the base less the crown's sphere (grown by the pad).
+    let [cx, cy, cz] = l.crown_centre;
+    let crown = Manifold::sphere(l.crown_radius_with_pad, SPHERE_SEGMENTS).translate(cx, cy, cz);
+    let saddle = cuboid(&l.saddle_footprint).difference(&crown);
+    let body = union_all([cuboid(&l.base), cuboid(&l.upright), saddle].into_iter().chain(gussets));
 
     let mut cut = Vec::new();
     for [y, z] in l.m3_holes {
@@ -89,11 +95,10 @@ pub fn camera_mount_solid(kit: &Kit) -> Manifold {
         cut.push(cyl_x(y, z, back - 1.0, back + m.m3_counterbore_depth_mm, m.m3_counterbore_diameter_mm));
     }
     let [tx, ty] = l.tripod;
-    cut.push(cyl_z(tx, ty, -1.0, bt + 1.0, m.tripod_clearance_mm));
-    cut.push(cyl_z(tx, ty, -1.0, m.tripod_counterbore_depth_mm, m.tripod_counterbore_diameter_mm));
-    for [x, y] in l.head_screws {
-        cut.push(cyl_z(x, y, -1.0, bt + 1.0, m.head_screw_diameter_mm));
-    }
+    // Through the saddle too: the screw goes in from below before the mount is taped on.
+    let below = l.saddle_footprint.min[2] - 1.0;
+    cut.push(cyl_z(tx, ty, below, bt + 1.0, m.tripod_clearance_mm));
+    cut.push(cyl_z(tx, ty, below, m.tripod_counterbore_depth_mm, m.tripod_counterbore_diameter_mm));
     body.difference(&union_all(cut))
 }
 
@@ -154,7 +159,11 @@ pub fn print_solid(kit: &Kit, part: PartName) -> Manifold {
         placed.rotate(180.0, 0.0, 0.0).translate(0.0, p.min[1] + p.max[1], p.max[2])
     };
     match part {
-        PartName::CameraMount | PartName::Box => placed,
+        // On its side (the flat y = -width/2 face down): the saddle's dome would be a
+        // support-filled overhang face down, and the upright's joint with the base lies within
+        // each layer instead of across them.
+        PartName::CameraMount => placed.rotate(90.0, 0.0, 0.0).translate(0.0, 0.0, kit.mount.width_mm / 2.0),
+        PartName::Box => placed,
         PartName::LidJetson => flip(&l.lid_jetson),
         PartName::LidBattery => flip(&l.lid_battery),
     }

@@ -18,10 +18,28 @@ pub enum CadCommand {
     Build(BuildArgs),
     /// Check STL files: closed 2-manifold, one shell, volume, mass, up to date; and the fit checks.
     Check(CheckArgs),
-    /// The nominal pose of camera_link relative to the mount's base.
-    Pose(KitSetArgs),
+    /// The nominal pose of camera_link (and the colour and depth optical frames) relative to the
+    /// mount's base, or in Pepper's Head frame (--frame Head).
+    Pose(PoseArgs),
     /// Render a preview picture (PNG) of every part, for the docs.
     Preview(PreviewArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct PoseArgs {
+    #[command(flatten)]
+    pub kit: KitSetArgs,
+    /// The parent frame: the mount's base, or Pepper's Head (the mount on the crown, tilted by
+    /// mount.tilt_deg: what `calibrate` checks against).
+    #[arg(long, value_enum, default_value_t = PoseFrame::Mount)]
+    pub frame: PoseFrame,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PoseFrame {
+    Mount,
+    #[value(name = "Head", alias = "head")]
+    Head,
 }
 
 #[derive(Debug, Args)]
@@ -80,21 +98,66 @@ pub fn run(cmd: CadCommand, out: &Output) -> Result<()> {
         CadCommand::Build(args) => build(args, out),
         CadCommand::Check(args) => check(args, out),
         CadCommand::Preview(args) => preview(args, out),
-        CadCommand::Pose(args) => {
-            let pose = cad::camera_pose(&args.load()?);
-            out.record(&pose);
-            out.text(format!(
-                "camera_link in the mount frame: xyz = [{:.4}, {:.4}, {:.4}] m, rpy = [{}, {}, {}] rad",
-                pose.translation_m[0],
-                pose.translation_m[1],
-                pose.translation_m[2],
-                pose.rpy_rad[0],
-                pose.rpy_rad[1],
-                pose.rpy_rad[2]
-            ));
-            Ok(())
+        CadCommand::Pose(args) => pose(args, out),
+    }
+}
+
+/// One frame's pose in the report of `cad pose`.
+#[derive(serde::Serialize)]
+struct FramePose {
+    parent: &'static str,
+    child: &'static str,
+    translation_m: [f64; 3],
+    quaternion_xyzw: [f64; 4],
+    rpy_deg: [f64; 3],
+}
+
+impl FramePose {
+    fn new(parent: &'static str, child: &'static str, p: &nalgebra::Isometry3<f64>) -> Self {
+        let q = p.rotation;
+        let (r, pi, y) = q.euler_angles();
+        FramePose {
+            parent,
+            child,
+            translation_m: p.translation.vector.into(),
+            quaternion_xyzw: [q.i, q.j, q.k, q.w],
+            rpy_deg: [r, pi, y].map(f64::to_degrees),
         }
     }
+}
+
+fn pose(args: PoseArgs, out: &Output) -> Result<()> {
+    use crate::perception::frames::{color_optical_in_camera_link, depth_optical_in_camera_link};
+    let kit = args.kit.load()?;
+    let (parent, camera_link) = match args.frame {
+        PoseFrame::Mount => {
+            let p = cad::camera_pose(&kit);
+            let [r, pi, y] = p.rpy_rad;
+            let t = nalgebra::Translation3::from(p.translation_m);
+            ("mount", nalgebra::Isometry3::from_parts(t, nalgebra::UnitQuaternion::from_euler_angles(r, pi, y)))
+        }
+        PoseFrame::Head => ("Head", cad::camera_in_head(&kit)),
+    };
+    let frames = [
+        FramePose::new(parent, "camera_link", &camera_link),
+        FramePose::new(parent, "camera_color_optical_frame", &(camera_link * color_optical_in_camera_link())),
+        FramePose::new(parent, "camera_depth_optical_frame", &(camera_link * depth_optical_in_camera_link())),
+    ];
+    for f in &frames {
+        out.record(f);
+        out.text(format!(
+            "{:<27} in {}: xyz = [{:.4}, {:.4}, {:.4}] m, rpy = [{:.2}, {:.2}, {:.2}] deg",
+            f.child,
+            f.parent,
+            f.translation_m[0],
+            f.translation_m[1],
+            f.translation_m[2],
+            f.rpy_deg[0],
+            f.rpy_deg[1],
+            f.rpy_deg[2]
+        ));
+    }
+    Ok(())
 }
 
 fn build(args: BuildArgs, out: &Output) -> Result<()> {

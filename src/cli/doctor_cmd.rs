@@ -55,6 +55,7 @@ pub fn run(args: DoctorArgs, settings: &Settings, out: &Output) -> Result<()> {
             .map(|t| rates::global(t))
             .collect(),
         remote,
+        nominal: crate::doctor::judge::Nominal::of_kit(&kit),
     };
     if !out.json {
         eprintln!("checking {name} ...");

@@ -32,6 +32,8 @@ pub struct Options {
     pub camera_topics: Vec<String>,
     /// Over SSH (else this machine is the Jetson).
     pub remote: bool,
+    /// The CAD nominal of the camera in `Head` and the kit's tolerances.
+    pub nominal: judge::Nominal,
 }
 
 /// The report, and the error that made the host unreachable (exit 3), if it was.
@@ -178,7 +180,7 @@ fn device_checks(host: &mut Host, facts: &Facts, opts: &Options) -> Result<Vec<C
     let status = host.target.read_text(STATUS_PATH)?;
     let now = host.run(&["date", "+%s.%N"])?.stdout_str().parse::<f64>().unwrap_or(f64::NAN);
     checks.push(judge::status_file(status.as_deref(), now, active));
-    checks.push(judge::calibration(host.target.read_text(judge::EXTRINSICS_PATH)?.as_deref()));
+    checks.push(judge::calibration(host.target.read_text(judge::EXTRINSICS_PATH)?.as_deref(), &opts.nominal));
     Ok(checks)
 }
 

@@ -427,20 +427,38 @@ pub fn naoqi(conf: Option<&str>, credentials: bool, tcp: Option<std::result::Res
 /// Where the calibration's extrinsics live on the Jetson (survives deploys).
 pub const EXTRINSICS_PATH: &str = "/opt/pepper-kit/calibration/extrinsics.yaml";
 
+use crate::perception::head;
+
 /// The camera's roll in `base_link` may differ from the mount's level by this much: Pepper's head
 /// has no roll joint (HeadYaw, HeadPitch) and the mount holds the camera level.
 pub const ROLL_TOLERANCE_DEG: f64 = 3.0;
 
-/// HeadPitch's range (pepper.urdf, hardware-facts.md): -0.706858 .. +0.637045 rad.
-pub const HEAD_PITCH_RAD: [f64; 2] = [-0.706858, 0.637045];
-/// HeadYaw's range: +-2.08567 rad.
-pub const HEAD_YAW_RAD: f64 = 2.08567;
+/// The CAD nominal a `Head` calibration is held against, and how far it may be.
+#[derive(Clone, Copy, Debug)]
+pub struct Nominal {
+    /// `camera_link` in `Head` (`cad pose --frame Head`).
+    pub camera_in_head: nalgebra::Isometry3<f64>,
+    pub tolerance_mm: f64,
+    pub tolerance_deg: f64,
+}
 
-/// The calibration's extrinsics: present, parseable, and within what the CAD mount allows.
-pub fn calibration(text: Option<&str>) -> Check {
+impl Nominal {
+    pub fn of_kit(kit: &crate::kit::Kit) -> Self {
+        Nominal {
+            camera_in_head: crate::cad::camera_in_head(kit),
+            tolerance_mm: kit.calibration.tolerance_mm,
+            tolerance_deg: kit.calibration.tolerance_deg,
+        }
+    }
+}
+
+/// The calibration's extrinsics: present, parseable, and within what the CAD mount allows. A
+/// `Head` calibration (`pepper-kit calibrate`) is compared with the CAD nominal; an older
+/// fixed `base_link` pose only with what the mount and the head's joints allow.
+pub fn calibration(text: Option<&str>, nominal: &Nominal) -> Check {
     let name = "calibration";
-    let calibrate = "calibrate the camera and record its pose in /opt/pepper-kit/calibration/extrinsics.yaml \
-                     (format: calibration/example-extrinsics.yaml)";
+    let calibrate = "run `pepper-kit calibrate` and deploy its calibration/extrinsics.yaml to \
+                     /opt/pepper-kit/calibration/extrinsics.yaml";
     let Some(text) = text else {
         return Check::new(name, Outcome::fail(format!("{EXTRINSICS_PATH} is missing"), calibrate), "");
     };
@@ -448,34 +466,65 @@ pub fn calibration(text: Option<&str>) -> Check {
         Ok(f) => f,
         Err(e) => return Check::new(name, Outcome::fail(e.to_string(), e.hint().unwrap_or(calibrate)), ""),
     };
-    let (r, p, y) = frame.camera_pose.rotation.euler_angles();
-    let (r, p, y) = (f64::from(r).to_degrees(), f64::from(p).to_degrees(), f64::from(y).to_degrees());
-    let t = frame.camera_pose.translation.vector;
-    let detail = format!(
-        "camera_link in {} at [{:.3}, {:.3}, {:.3}] m, roll {r:.1} pitch {p:.1} yaw {y:.1} deg; compared: roll against the \
-         level mount (+-{ROLL_TOLERANCE_DEG} deg), pitch and yaw against the head's joint ranges; not compared: the \
-         translation and the exact angles (the Head-frame nominal comes with issue 12)",
+    let pose = frame.camera_pose.cast::<f64>();
+    let (r, p, y) = pose.rotation.euler_angles();
+    let (r, p, y) = (r.to_degrees(), p.to_degrees(), y.to_degrees());
+    let t = pose.translation.vector;
+    let at = format!(
+        "camera_link in {} at [{:.3}, {:.3}, {:.3}] m, roll {r:.1} pitch {p:.1} yaw {y:.1} deg",
         frame.name, t.x, t.y, t.z
     );
-    let tol = ROLL_TOLERANCE_DEG;
-    let pitch = [HEAD_PITCH_RAD[0].to_degrees() - tol, HEAD_PITCH_RAD[1].to_degrees() + tol];
-    let yaw = HEAD_YAW_RAD.to_degrees() + tol;
     let mut wrong = Vec::new();
-    if frame.name != "base_link" {
-        wrong.push(format!("its parent frame is {}, not base_link", frame.name));
-    }
-    if r.abs() > tol {
-        wrong.push(format!("roll {r:.1} deg: the mount holds the camera level (within {tol} deg)"));
-    }
-    if !(pitch[0]..=pitch[1]).contains(&p) {
-        wrong.push(format!(
-            "pitch {p:.1} deg is outside what HeadPitch reaches ({:.1} to {:.1} deg)",
-            pitch[0], pitch[1]
-        ));
-    }
-    if y.abs() > yaw {
-        wrong.push(format!("yaw {y:.1} deg is beyond HeadYaw's +-{yaw:.1} deg"));
-    }
+    let detail = match frame.name.as_str() {
+        "Head" => {
+            let n = &nominal.camera_in_head;
+            let off_mm = (t - n.translation.vector) * 1000.0;
+            let off_deg = n.rotation.angle_to(&pose.rotation).to_degrees();
+            if off_mm.norm() > nominal.tolerance_mm {
+                wrong.push(format!(
+                    "{:.1} mm from the CAD nominal (x {:+.1}, y {:+.1}, z {:+.1} mm; tolerance {} mm)",
+                    off_mm.norm(),
+                    off_mm.x,
+                    off_mm.y,
+                    off_mm.z,
+                    nominal.tolerance_mm
+                ));
+            }
+            if off_deg > nominal.tolerance_deg {
+                wrong.push(format!(
+                    "turned {off_deg:.2} deg from the CAD nominal (tolerance {} deg)",
+                    nominal.tolerance_deg
+                ));
+            }
+            format!("{at}; {:.1} mm and {off_deg:.2} deg from the CAD nominal (`cad pose --frame Head`)", off_mm.norm())
+        }
+        "base_link" => {
+            let tol = ROLL_TOLERANCE_DEG;
+            let (lo, hi) = head::HEAD_PITCH_LIMITS_RAD;
+            let pitch = [lo.to_degrees() - tol, hi.to_degrees() + tol];
+            let yaw = head::HEAD_YAW_LIMIT_RAD.to_degrees() + tol;
+            if r.abs() > tol {
+                wrong.push(format!("roll {r:.1} deg: the mount holds the camera level (within {tol} deg)"));
+            }
+            if !(pitch[0]..=pitch[1]).contains(&p) {
+                wrong.push(format!(
+                    "pitch {p:.1} deg is outside what HeadPitch reaches ({:.1} to {:.1} deg)",
+                    pitch[0], pitch[1]
+                ));
+            }
+            if y.abs() > yaw {
+                wrong.push(format!("yaw {y:.1} deg is beyond HeadYaw's +-{yaw:.1} deg"));
+            }
+            format!(
+                "{at}; a fixed base_link pose: compared with the level mount (roll +-{tol} deg) and the head's joint \
+                 ranges only, and wrong as soon as the head moves: calibrate in the Head frame"
+            )
+        }
+        other => {
+            wrong.push(format!("its parent frame is {other}, not Head (or base_link)"));
+            at
+        }
+    };
     if wrong.is_empty() {
         Check::new(name, Outcome::Pass, detail)
     } else {
@@ -483,7 +532,7 @@ pub fn calibration(text: Option<&str>) -> Check {
             name,
             Outcome::fail(
                 format!("the extrinsics are not what the mount allows: {}", wrong.join("; ")),
-                format!("check the camera sits flat on its mount, then {calibrate}"),
+                format!("check the mount sits on the crown and the camera on its mount, then {calibrate}"),
             ),
             detail,
         )
@@ -694,27 +743,40 @@ mod tests {
 
     #[test]
     fn extrinsics_within_what_the_mount_and_the_head_allow() {
+        let kit = crate::kit::Kit::builtin();
+        let nominal = Nominal::of_kit(&kit);
+        let cal = |t: &str| calibration(Some(t), &nominal);
         let yaml = |rpy: &str| {
             format!(
                 "parent: base_link\nchild: camera_link\ntranslation: [0.05, 0.0, 1.25]\nrotation_rpy_deg: [{rpy}]\n"
             )
         };
-        let ok = calibration(Some(&yaml("0.0, 10.0, 0.0")));
+        let ok = cal(&yaml("0.0, 10.0, 0.0"));
         assert!(ok.outcome.is_pass(), "{ok:?}");
-        assert!(ok.detail.contains("pitch 10.0") && ok.detail.contains("issue 12"), "{}", ok.detail);
-        assert!(calibration(Some(&yaml("2.9, 0.0, 0.0"))).outcome.is_pass());
-        assert!(why(&calibration(Some(&yaml("3.2, 0.0, 0.0")))).contains("roll 3.2 deg"));
+        assert!(ok.detail.contains("pitch 10.0") && ok.detail.contains("calibrate in the Head frame"), "{}", ok.detail);
+        assert!(cal(&yaml("2.9, 0.0, 0.0")).outcome.is_pass());
+        assert!(why(&cal(&yaml("3.2, 0.0, 0.0"))).contains("roll 3.2 deg"));
         // HeadPitch reaches 36.5 deg down (0.637045 rad) and 40.5 up: 3 deg beyond either is refused.
-        assert!(calibration(Some(&yaml("0.0, 39.0, 0.0"))).outcome.is_pass());
-        assert!(why(&calibration(Some(&yaml("0.0, 40.0, 0.0")))).contains("pitch 40.0 deg"));
-        assert!(why(&calibration(Some(&yaml("0.0, -44.0, 0.0")))).contains("pitch -44.0 deg"));
-        assert!(why(&calibration(Some(&yaml("0.0, 0.0, 125.0")))).contains("yaw 125.0 deg"));
-        assert!(
-            why(&calibration(Some(&yaml("0.0, 0.0, 0.0").replace("base_link", "odom"))))
-                .contains("parent frame is odom")
-        );
-        assert!(why(&calibration(Some("translation: [1, 2]"))).contains("malformed extrinsics"));
-        assert!(why(&calibration(None)).contains("extrinsics.yaml is missing"));
+        assert!(cal(&yaml("0.0, 39.0, 0.0")).outcome.is_pass());
+        assert!(why(&cal(&yaml("0.0, 40.0, 0.0"))).contains("pitch 40.0 deg"));
+        assert!(why(&cal(&yaml("0.0, -44.0, 0.0"))).contains("pitch -44.0 deg"));
+        assert!(why(&cal(&yaml("0.0, 0.0, 125.0"))).contains("yaw 125.0 deg"));
+        assert!(why(&cal(&yaml("0.0, 0.0, 0.0").replace("base_link", "odom"))).contains("parent frame is odom"));
+        assert!(why(&cal("translation: [1, 2]")).contains("malformed extrinsics"));
+        assert!(why(&calibration(None, &nominal)).contains("extrinsics.yaml is missing"));
+
+        // A Head calibration against the nominal (8 deg tilt, about [0.022, 0.018, 0.236] m):
+        // written here by hand from `cad pose --frame Head`'s figures, moved by a few mm.
+        let head = |xyz: &str, pitch: f64| {
+            format!("parent: Head\nchild: camera_link\ntranslation: [{xyz}]\nrotation_rpy_deg: [0.0, {pitch}, 0.0]\n")
+        };
+        let n = nominal.camera_in_head.translation.vector;
+        assert!((n.z - 0.2357).abs() < 2e-4 && (n.y - 0.0175).abs() < 1e-9, "{n}");
+        let near = cal(&head(&format!("{}, {}, {}", n.x + 0.003, n.y, n.z), 8.5));
+        assert!(near.outcome.is_pass(), "{near:?}");
+        assert!(near.detail.contains("3.0 mm and 0.50 deg"), "{}", near.detail);
+        assert!(why(&cal(&head(&format!("{}, {}, {}", n.x, n.y, n.z - 0.006), 8.0))).contains("z -6.0 mm"));
+        assert!(why(&cal(&head(&format!("{}, {}, {}", n.x, n.y, n.z), 9.5))).contains("turned 1.50 deg"));
     }
 
     #[test]

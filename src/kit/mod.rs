@@ -179,8 +179,15 @@ pub struct MountParams {
     pub upright_thickness_mm: f64,
     pub tab_length_mm: f64,
     pub width_mm: f64,
-    pub head_screw_diameter_mm: f64,
-    pub head_screw_spacing_mm: f64,
+    /// How far the camera looks down at people (about the mount's y axis): the base is a
+    /// wedge under the shelf, and the nominal pose follows it.
+    pub tilt_deg: f64,
+    /// The radius of the saddle under the base: the design's answer to `head.crown_radius_mm`.
+    pub saddle_radius_mm: f64,
+    /// The saddle's thickness under the base's middle, over the crown's top.
+    pub saddle_min_thickness_mm: f64,
+    /// The adhesive pad between saddle and shell (the BOM's foam tape): no screws, no drilling.
+    pub pad_thickness_mm: f64,
     pub m3_clearance_mm: f64,
     pub m3_counterbore_diameter_mm: f64,
     pub m3_counterbore_depth_mm: f64,
@@ -223,6 +230,29 @@ pub struct BoxParams {
     pub ethernet_cutout_mm: [f64; 2],
     /// `[length, width]` of each of the two strap slots in the floor.
     pub strap_slot_mm: [f64; 2],
+}
+
+/// Pepper's head where the mount sits: its crown, in the `Head` frame (x forward, z up, origin
+/// on the HeadPitch axis).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PepperHead {
+    pub estimate: bool,
+    pub source: String,
+    /// The top of the crown, `[x, z]` in `Head`, metres.
+    pub crown_top_m: [f64; 2],
+    /// The crown's curvature (taken as a sphere around the mount's footprint), mm.
+    pub crown_radius_mm: f64,
+}
+
+/// How far a calibrated camera pose may be from the CAD nominal before `calibrate --check`
+/// fails.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationTolerance {
+    pub source: String,
+    pub tolerance_mm: f64,
+    pub tolerance_deg: f64,
 }
 
 /// The lids' parameters.
@@ -289,6 +319,8 @@ pub struct Kit {
     pub dcdc: DcDc,
     pub power: Power,
     pub mount: MountParams,
+    pub head: PepperHead,
+    pub calibration: CalibrationTolerance,
     #[serde(rename = "box")]
     pub box_: BoxParams,
     pub lids: LidParams,
@@ -402,6 +434,7 @@ impl Kit {
             ("box", self.box_.estimate),
             ("lids", self.lids.estimate),
             ("mass_limits", self.mass_limits.estimate),
+            ("head", self.head.estimate),
         ];
         flags.iter().filter(|(_, e)| *e).map(|(n, _)| *n).collect()
     }

@@ -184,8 +184,8 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
         ("upright_thickness_mm", m.upright_thickness_mm),
         ("tab_length_mm", m.tab_length_mm),
         ("width_mm", m.width_mm),
-        ("head_screw_diameter_mm", m.head_screw_diameter_mm),
-        ("head_screw_spacing_mm", m.head_screw_spacing_mm),
+        ("saddle_radius_mm", m.saddle_radius_mm),
+        ("saddle_min_thickness_mm", m.saddle_min_thickness_mm),
         ("m3_clearance_mm", m.m3_clearance_mm),
         ("m3_counterbore_diameter_mm", m.m3_counterbore_diameter_mm),
         ("tripod_clearance_mm", m.tripod_clearance_mm),
@@ -200,6 +200,14 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
         p.positive(&format!("mount.{k}"), v);
     }
     p.non_negative("mount.m3_counterbore_depth_mm", m.m3_counterbore_depth_mm);
+    p.non_negative("mount.pad_thickness_mm", m.pad_thickness_mm);
+    p.check((0.0..=30.0).contains(&m.tilt_deg), || {
+        format!("mount.tilt_deg = {}: expected 0-30 degrees down (the camera must still see faces)", m.tilt_deg)
+    });
+    p.positive("head.crown_radius_mm", kit.head.crown_radius_mm);
+    p.check(kit.head.crown_top_m.iter().all(|v| v.is_finite()), || "head.crown_top_m: not finite".to_string());
+    p.positive("calibration.tolerance_mm", kit.calibration.tolerance_mm);
+    p.positive("calibration.tolerance_deg", kit.calibration.tolerance_deg);
     p.non_negative("mount.tripod_counterbore_depth_mm", m.tripod_counterbore_depth_mm);
 
     let x = &kit.box_;

@@ -26,6 +26,27 @@ pub fn camera_link_to_optical(p: &Vector3<f32>) -> [f32; 3] {
     [-p.y, -p.z, p.x]
 }
 
+/// The D435i's colour camera 15 mm left of `camera_link` (the left imager, the depth origin):
+/// realsense2_description's `_d435.urdf.xacro` (`d435_cam_depth_to_color_offset`). The camera
+/// publishes its own factory value on TF; this is the nominal.
+pub const D435_COLOR_FROM_CAMERA_LINK_M: [f64; 3] = [0.0, 0.015, 0.0];
+
+/// The optical axes (x right, y down, z forward) in `camera_link` axes (REP-103): roll -90
+/// degrees then yaw -90 degrees, as the xacro's `*_optical_frame` joints.
+fn optical_rotation() -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(-std::f64::consts::FRAC_PI_2, 0.0, -std::f64::consts::FRAC_PI_2)
+}
+
+/// The pose of `camera_color_optical_frame` in `camera_link` (nominal).
+pub fn color_optical_in_camera_link() -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::from(D435_COLOR_FROM_CAMERA_LINK_M), optical_rotation())
+}
+
+/// The pose of `camera_depth_optical_frame` in `camera_link`: the depth origin is camera_link's.
+pub fn depth_optical_in_camera_link() -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::identity(), optical_rotation())
+}
+
 /// `[frame]` settings: how to level the camera when no extrinsics are given.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -198,6 +219,17 @@ impl OutputFrame {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_optical_rotation_is_the_axis_swap_of_optical_to_camera_link() {
+        // Two definitions of one convention: the xacro's rpy and the axis table above.
+        let q = super::color_optical_in_camera_link().rotation;
+        for p in [[1.0f32, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]] {
+            let by_rpy = q * nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let by_table = super::optical_to_camera_link(p).cast::<f64>();
+            assert!((by_rpy - by_table).norm() < 1e-12, "{p:?}: {by_rpy} vs {by_table}");
+        }
+    }
+
     use super::*;
 
     #[test]

@@ -222,6 +222,56 @@ fn the_screws_of_the_bom_are_checked_against_the_plates_measured_on_the_mesh() {
 }
 
 #[test]
+fn the_saddle_is_checked_against_the_heads_data_not_its_own_radius() {
+    // The head's crown measured flatter or rounder than the saddle was built for: the pad's
+    // gap leaves what the foam takes up (1.1 +- 0.25 mm) at the footprint's edges.
+    assert_eq!(failing_fit_checks(&["head.crown_radius_mm=98"]), ["saddle_fits_crown"]);
+    assert_eq!(failing_fit_checks(&["head.crown_radius_mm=115"]), ["saddle_fits_crown"]);
+    // The same change in the design alone is caught the same way.
+    assert_eq!(failing_fit_checks(&["mount.saddle_radius_mm=115"]), ["saddle_fits_crown"]);
+    // A thinner pad than the saddle leaves room for: still within the foam's take-up.
+    assert!(failing_fit_checks(&["mount.pad_thickness_mm=1.0"]).is_empty());
+}
+
+#[test]
+fn the_nominal_in_head_follows_the_crown_the_saddle_and_the_tilt() {
+    // A second derivation from the kit's raw numbers: camera_link sits, in the mount, at the
+    // tripod hole plus Intel's offset and on the shelf; the mount turns by tilt_deg about the
+    // base's middle, which rests saddle + pad over the crown's top.
+    let kit = Kit::builtin();
+    for tilt in [0.0f64, 8.0, 20.0] {
+        let k = kit.with_overrides(&[format!("mount.tilt_deg={tilt}")]).unwrap();
+        let (m, c) = (&k.mount, &k.camera);
+        let length = m.tab_length_mm + m.upright_thickness_mm + c.size_mm[0];
+        let mid = length / 2.0 - (m.tab_length_mm + m.upright_thickness_mm);
+        let dx = c.size_mm[0] - m.tripod_hole_from_front_mm + c.camera_link_from_tripod_mm[0] - mid;
+        let dz = m.base_thickness_mm + c.camera_link_from_tripod_mm[2];
+        let (s, co) = tilt.to_radians().sin_cos();
+        let want = [
+            k.head.crown_top_m[0] * 1000.0 + dx * co + dz * s,
+            c.camera_link_from_tripod_mm[1],
+            k.head.crown_top_m[1] * 1000.0 + m.saddle_min_thickness_mm + m.pad_thickness_mm - dx * s + dz * co,
+        ];
+        let got = cad::camera_in_head(&k);
+        let t = got.translation.vector * 1000.0;
+        for i in 0..3 {
+            assert!((t[i] - want[i]).abs() < 1e-9, "tilt {tilt}: axis {i}: {} vs {}", t[i], want[i]);
+        }
+        // The camera looks down by the tilt: its x axis drops by sin(tilt).
+        let forward = got.rotation * nalgebra::Vector3::x();
+        assert!((forward.z + s).abs() < 1e-12, "tilt {tilt}: forward {forward}");
+    }
+    let o = json_lines(&run(&["--json", "cad", "pose", "--frame", "Head"]));
+    assert_eq!(o.len(), 3);
+    assert_eq!(o[0]["parent"], "Head");
+    assert_eq!(o[1]["child"], "camera_color_optical_frame");
+    // The colour optical frame is 15 mm left of camera_link and looks along camera_link's x.
+    let y = |i: usize| o[i]["translation_m"][1].as_f64().unwrap();
+    assert!((y(1) - y(0) - 0.015).abs() < 1e-9);
+    assert!((o[0]["rpy_deg"][1].as_f64().unwrap() - kit.mount.tilt_deg).abs() < 1e-9);
+}
+
+#[test]
 fn the_camera_pose_sits_in_the_camera_and_follows_the_mount() {
     let kit = Kit::builtin();
     let pose = cad::camera_pose(&kit);
@@ -241,6 +291,7 @@ fn the_camera_pose_sits_in_the_camera_and_follows_the_mount() {
     let dz = cad::camera_pose(&thick).translation_m[2] - pose.translation_m[2];
     assert!((dz - 0.002).abs() < 1e-9);
     let o = json_lines(&run(&["--json", "cad", "pose"]));
+    assert_eq!(o[0]["parent"], "mount");
     assert_eq!(o[0]["translation_m"][2].as_f64().unwrap(), pose.translation_m[2]);
 }
 
