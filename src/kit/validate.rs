@@ -1,6 +1,7 @@
 //! Values that parse but cannot be right: non-positive sizes, fractions outside (0, 1],
-//! voltages out of order, an unknown configured power mode, a box (sized from the battery
-//! and the board) that does not fit the printer's bed. Every problem names its key path.
+//! voltages out of order, an unknown configured power mode. Every problem names its key path.
+//! The kit is data: whether the parts derived from it fit the printer's bed is the CAD's
+//! question (`cad check`'s `parts_fit_the_bed`), so nothing here needs `cad`'s layout.
 
 use super::Kit;
 
@@ -252,18 +253,5 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
         p.check(!part.category.trim().is_empty(), || format!("parts[{i}].category: empty"));
     }
 
-    // Only when the sizes themselves are sane: the box that holds them must fit the bed.
-    if p.0.is_empty() {
-        let outer = crate::cad::layout::BoxLayout::new(kit).outer;
-        for (i, axis) in ["x", "y", "z"].iter().enumerate() {
-            p.check(outer[i] <= pr.bed_mm[i], || {
-                let culprit = if i == 1 { "battery.size_mm" } else { "battery.size_mm / jetson.size_mm" };
-                format!(
-                    "{culprit}: the box they need is {:.1} mm in {axis}, more than the printer's bed (printer.bed_mm[{i}] = {})",
-                    outer[i], pr.bed_mm[i]
-                )
-            });
-        }
-    }
     p.0
 }

@@ -222,6 +222,12 @@ fn the_screws_of_the_bom_are_checked_against_the_plates_measured_on_the_mesh() {
 }
 
 #[test]
+fn a_kit_whose_box_outgrows_the_bed_fails_the_cad_check_not_the_kit_loading() {
+    // The kit is data (it loads); the box sized from a 250 mm pack does not fit a 220 mm bed.
+    assert_eq!(failing_fit_checks(&["battery.size_mm=[250.0, 34.0, 25.0]"]), ["parts_fit_the_bed"]);
+}
+
+#[test]
 fn the_saddle_is_checked_against_the_heads_data_not_its_own_radius() {
     // The head's crown measured flatter or rounder than the saddle was built for: the pad's
     // gap leaves what the foam takes up (1.1 +- 0.25 mm) at the footprint's edges.

@@ -53,11 +53,18 @@ fn impossible_values_are_refused_with_path_and_reason() {
 }
 
 #[test]
-fn a_battery_too_big_for_the_box_on_the_bed_is_refused() {
-    let o = show_with(&kit_with("size_mm = [106.0, 34.0, 25.0]", "size_mm = [106.0, 134.0, 25.0]"));
-    assert_eq!(o.status.code(), Some(2));
-    let e = stderr(&o);
-    assert!(e.contains("battery.size_mm") && e.contains("bed"), "{e}");
+fn a_battery_too_big_for_the_bed_loads_as_data_and_fails_the_cad_check() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("k.toml");
+    std::fs::write(&f, kit_with("size_mm = [106.0, 34.0, 25.0]", "size_mm = [106.0, 134.0, 25.0]")).unwrap();
+    let kit = f.to_str().unwrap();
+    assert!(run(&["kit", "show", "--kit", kit]).status.success());
+    let out = dir.path().join("stl");
+    let o = run(&["cad", "build", "--kit", kit, "--out", out.to_str().unwrap()]);
+    let o = if o.status.success() { run(&["cad", "check", out.to_str().unwrap(), "--kit", kit]) } else { o };
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let text = format!("{}{}", stdout(&o), stderr(&o));
+    assert!(text.contains("parts_fit_the_bed") && text.contains("too big for the"), "{text}");
 }
 
 #[test]
