@@ -1,7 +1,10 @@
 //! Fit checks on the solids themselves: the Jetson board and the battery (with the DC-DC
 //! converter) fit their compartments with the printer's clearance on every side, the lids
 //! close on the box without touching it, walls are at least the minimum thickness, the
-//! standoffs stand under the board's holes and the mount's holes line up with the camera's.
+//! standoffs stand under the board's holes (NVIDIA's, from the kit, not the box's own), the
+//! parts under the board are clear, every plug goes in through the I/O opening, the mount's
+//! holes line up with the camera's and its saddle fits the head's crown. Each compares a part
+//! with the bought part's data, so changing that data makes it fail.
 //! Interferences are measured as intersection volumes of manifold-rs solids; holes are probed
 //! with point-in-solid tests on the meshes.
 
@@ -125,27 +128,9 @@ pub fn fit_checks(kit: &Kit) -> Vec<FitCheck> {
         ),
     ));
 
-    let pilot = kit.box_.standoff_pilot_mm;
-    let ring = (pilot / 2.0 + kit.box_.standoff_diameter_mm / 2.0) / 2.0;
-    let z = l.board.min[2] - 1.0;
-    let bad: Vec<usize> = l
-        .standoffs
-        .iter()
-        .enumerate()
-        .filter(|(_, [x, y])| box_mesh.contains([*x, *y, z]) || !box_mesh.contains([*x + ring, *y, z]))
-        .map(|(i, _)| i)
-        .collect();
-    out.push(check(
-        "standoffs_on_hole_pattern",
-        bad.is_empty(),
-        format!(
-            "{} standoffs with a {pilot} mm pilot on the {} x {} mm hole pattern{}",
-            l.standoffs.len(),
-            kit.jetson.hole_spacing_mm[0],
-            kit.jetson.hole_spacing_mm[1],
-            if bad.is_empty() { String::new() } else { format!("; wrong: {bad:?}") }
-        ),
-    ));
+    out.push(standoffs_under_holes(kit, &l, &box_mesh));
+    out.push(board_underside_clear(kit, &l, &box_s));
+    out.push(plugs_go_in(kit, &l, &box_s, &lid_j));
 
     let bat_hit = worst_overlap_shifted(&l.battery, &box_s, c);
     let dc_hit = worst_overlap_shifted(&l.dcdc, &box_s, c);
@@ -197,6 +182,90 @@ pub fn fit_checks(kit: &Kit) -> Vec<FitCheck> {
     out
 }
 
+/// How far the insert's bore may sit off the board's hole: the M2.5 screw's play in the
+/// board's 2.7 mm hole plus a little the insert's knurl takes up when it is pressed in hot.
+const INSERT_OFFSET_MM: f64 = 0.3;
+
+/// The standoffs stand under the board's holes (the vendor's `jetson.holes_mm`, not the box's
+/// own `standoffs_mm`): the insert's bore is empty around each hole's axis and walled beyond it.
+fn standoffs_under_holes(kit: &Kit, l: &BoxLayout, mesh: &TriMesh) -> FitCheck {
+    let b = &kit.box_;
+    let r = b.insert_hole_mm / 2.0;
+    let z = l.board.min[2] - 1.0;
+    let bad: Vec<String> = kit
+        .jetson
+        .holes_mm
+        .iter()
+        .filter(|&&hole| {
+            let [x, y] = super::layout::board_to_box(&l.board, hole);
+            let bore = screw_passes(mesh, |d, a, s| [x + d * a, y + d * s, z], r - INSERT_OFFSET_MM);
+            let walled = (0..8).all(|k| {
+                let t = k as f64 * std::f64::consts::TAU / 8.0;
+                mesh.contains([x + (r + 0.6) * t.cos(), y + (r + 0.6) * t.sin(), z])
+            });
+            !(bore && walled)
+        })
+        .map(|[x, y]| format!("[{x}, {y}]"))
+        .collect();
+    check(
+        "standoffs_under_holes",
+        bad.is_empty(),
+        format!(
+            "{} heat-set insert standoffs ({} mm bore) under the board's holes (jetson.holes_mm){}",
+            kit.jetson.holes_mm.len(),
+            b.insert_hole_mm,
+            if bad.is_empty() { String::new() } else { format!("; no standoff under {}", bad.join(", ")) }
+        ),
+    )
+}
+
+/// The parts under the board (SSD, Wi-Fi card: `jetson.below_board_mm`) touch nothing: the
+/// space under the board, less a ring around each hole, is free of the box.
+fn board_underside_clear(kit: &Kit, l: &BoxLayout, box_s: &Manifold) -> FitCheck {
+    let j = &kit.jetson;
+    let under = Aabb::new(
+        [l.board.min[0], l.board.min[1], l.board.min[2] - j.below_board_mm],
+        [l.board.max[0], l.board.max[1], l.board.min[2]],
+    );
+    let keep = kit.box_.standoff_diameter_mm + 2.0 * kit.printer.clearance_mm;
+    let rings = parts::union_all(j.holes_mm.iter().map(|&h| {
+        let [x, y] = super::layout::board_to_box(&l.board, h);
+        parts::cyl_z(x, y, under.min[2] - 1.0, under.max[2] + 1.0, keep)
+    }));
+    let hit = overlap(&cuboid(&under).difference(&rings), box_s);
+    check(
+        "board_underside_clear",
+        hit < TOUCH_MM3,
+        format!(
+            "{} mm under the board for its SSD and Wi-Fi card; overlap with the box {hit:.3} mm^3",
+            j.below_board_mm
+        ),
+    )
+}
+
+/// Every plug goes into its connector with the board in its bay and the lid on: its body,
+/// from the board's edge out by its depth, touches neither the box nor the lid.
+fn plugs_go_in(kit: &Kit, l: &BoxLayout, box_s: &Manifold, lid: &Manifold) -> FitCheck {
+    let plugs = super::layout::plug_paths(kit, &l.board);
+    let blocked: Vec<String> = plugs
+        .iter()
+        .zip(&kit.jetson.connectors)
+        .filter_map(|(p, c)| {
+            let hit = overlap(&cuboid(p), box_s) + overlap(&cuboid(p), lid);
+            (hit >= TOUCH_MM3).then(|| format!("{} ({hit:.0} mm^3)", c.name))
+        })
+        .collect();
+    check(
+        "plugs_go_in",
+        blocked.is_empty(),
+        if blocked.is_empty() {
+            format!("all {} plugs reach their connectors through the I/O opening", plugs.len())
+        } else {
+            format!("the box or the lid blocks the plug of: {}", blocked.join(", "))
+        },
+    )
+}
+
 /// Every wall of every part against `printer.min_wall_mm`.
 pub fn wall_thicknesses(kit: &Kit) -> Vec<(&'static str, f64)> {
     let b = &kit.box_;
@@ -206,8 +275,8 @@ pub fn wall_thicknesses(kit: &Kit) -> Vec<(&'static str, f64)> {
         ("box.wall_mm", b.wall_mm),
         ("box.floor_mm", b.floor_mm),
         ("box.partition_mm", b.partition_mm),
-        ("box standoff wall", (b.standoff_diameter_mm - b.standoff_pilot_mm) / 2.0),
-        ("box floor under a standoff pilot", b.floor_mm + 1.0),
+        ("box standoff wall around an insert", (b.standoff_diameter_mm - b.insert_hole_mm) / 2.0),
+        ("box floor under an insert", b.floor_mm + b.standoff_height_mm - b.insert_depth_mm),
         ("box strap ear beside its slot", 2.0 * b.wall_mm),
         ("lids.thickness_mm", l.thickness_mm),
         ("lids.lip_wall_mm", l.lip_wall_mm),

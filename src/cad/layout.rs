@@ -6,7 +6,7 @@
 //! z up from the underside of the floor). Mount frame: origin on the underside of the base,
 //! under the camera's back face, at the width centre; x forward (the camera's view), y left, z up.
 
-use crate::kit::Kit;
+use crate::kit::{BoardEdge, Kit};
 
 /// An axis-aligned box `[min, max]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -41,7 +41,7 @@ pub struct BoxLayout {
     pub board: Aabb,
     /// The air wanted above the board.
     pub headroom: Aabb,
-    /// Standoff centres `[x, y]` (on the board's hole pattern).
+    /// Standoff centres `[x, y]` (the design's `box.standoffs_mm` placed with the board).
     pub standoffs: Vec<[f64; 2]>,
     pub battery: Aabb,
     /// The DC-DC converter, on top of the battery.
@@ -50,11 +50,12 @@ pub struct BoxLayout {
     pub ears: [Aabb; 2],
     /// The strap slots through the ears.
     pub strap_slots: [Aabb; 2],
+    /// Vent slots in the Jetson bay's far end wall.
     pub vent_slots: Vec<Aabb>,
-    pub usb_cutout: Aabb,
-    pub ethernet_cutout: Aabb,
-    /// The U-notch in the partition for the DC cable.
-    pub cable_notch: Aabb,
+    /// The opening in the outer wall (y = 0) that the board's I/O edge faces.
+    pub io_opening: Aabb,
+    /// The DC cable's exit through the battery bay's end wall at x = 0.
+    pub cable_exit: Aabb,
     /// The lids' plates and lips, in the box frame (where they sit when closed).
     pub lid_jetson: LidLayout,
     pub lid_battery: LidLayout,
@@ -101,14 +102,9 @@ impl BoxLayout {
             [board.min[0], board.min[1], board.max[2]],
             [board.max[0], board.max[1], board.max[2] + j.heatsink_headroom_mm],
         );
-        let hc = [bc[0] + j.hole_offset_mm[0], bc[1] + j.hole_offset_mm[1]];
-        let (hx, hy) = (j.hole_spacing_mm[0] / 2.0, j.hole_spacing_mm[1] / 2.0);
-        let standoffs = vec![
-            [hc[0] - hx, hc[1] - hy],
-            [hc[0] + hx, hc[1] - hy],
-            [hc[0] + hx, hc[1] + hy],
-            [hc[0] - hx, hc[1] + hy],
-        ];
+        // The board frame (origin at the DC-jack end of the I/O edge, x along it, y into the
+        // board) in the box: the I/O edge faces the outer wall at y = 0, the jack at the port end.
+        let standoffs = b.standoffs_mm.iter().map(|&p| board_to_box(&board, p)).collect();
 
         // Battery against the far end (the bay with the wiring is at the port end, x = 0).
         let bat_min = [w + x_in - mb - bat[0], battery_bay.min[1] + mb, f];
@@ -134,32 +130,36 @@ impl BoxLayout {
         let strap_slots = [slot(&ears[0]), slot(&ears[1])];
         let outer = [body.max[0] + 2.0 * ear_x, body.max[1], body.max[2]];
 
-        // Vent slots in the outer wall of the Jetson compartment, level with the heatsink.
+        // Vent slots in the Jetson bay's far end wall (x = max), level with the heatsink.
         let n = b.vent_slot_count.max(1) as f64;
-        let span = 0.7 * x_in;
+        let span = 0.7 * jy;
         let pitch = span / n;
         let vz0 = board.min[2] + 2.0;
         let vz1 = top - 4.0;
         let vent_slots = (0..b.vent_slot_count)
             .map(|i| {
-                let xc = w + (x_in - span) / 2.0 + pitch * (i as f64 + 0.5);
-                Aabb::new([xc - b.vent_slot_width_mm / 2.0, -1.0, vz0], [xc + b.vent_slot_width_mm / 2.0, w + 1.0, vz1])
+                let yc = jetson_bay.centre()[1] - span / 2.0 + pitch * (i as f64 + 0.5);
+                let half = b.vent_slot_width_mm / 2.0;
+                Aabb::new([body.max[0] - w - 1.0, yc - half, vz0], [body.max[0] + 1.0, yc + half, vz1])
             })
             .collect();
 
-        // Cable cut-outs in the port-end wall (x = 0) of the Jetson compartment.
-        let cut = |yc: f64, size: [f64; 2]| {
-            Aabb::new([-1.0, yc - size[0] / 2.0, board.min[2]], [w + 1.0, yc + size[0] / 2.0, board.min[2] + size[1]])
+        // The I/O opening: every I/O-edge plug's outline with a margin, through the outer wall.
+        let plugs = plug_paths(kit, &board);
+        let io: Vec<&Aabb> =
+            plugs.iter().zip(&j.connectors).filter(|(_, c)| c.edge == BoardEdge::Io).map(|(p, _)| p).collect();
+        let mg = b.io_opening_margin_mm;
+        let io_opening = if io.is_empty() {
+            Aabb::new([0.0; 3], [0.0; 3])
+        } else {
+            let lo = |i: usize| io.iter().map(|p| p.min[i]).fold(f64::INFINITY, f64::min) - mg;
+            let hi = |i: usize| io.iter().map(|p| p.max[i]).fold(f64::NEG_INFINITY, f64::max) + mg;
+            Aabb::new([lo(0), -1.0, lo(2)], [hi(0), w + 1.0, hi(2).min(top + 1.0)])
         };
-        let ethernet_cutout = cut(w + jy * 0.3, b.ethernet_cutout_mm);
-        let usb_cutout = cut(w + jy * 0.7, b.usb_cutout_mm);
 
         let d = b.cable_hole_diameter_mm;
-        let nx = w + x_in * 0.15;
-        let cable_notch = Aabb::new(
-            [nx - d / 2.0, partition.min[1] - 1.0, top - 1.5 * d],
-            [nx + d / 2.0, partition.max[1] + 1.0, top + 1.0],
-        );
+        let cy = battery_bay.centre()[1];
+        let cable_exit = Aabb::new([-1.0, cy - d / 2.0, f + 2.0], [w + 1.0, cy + d / 2.0, f + 2.0 + d]);
 
         let l = &kit.lids;
         let lid = |bay: &Aabb, y0: f64, y1: f64, vents: u32| {
@@ -205,13 +205,38 @@ impl BoxLayout {
             ears,
             strap_slots,
             vent_slots,
-            usb_cutout,
-            ethernet_cutout,
-            cable_notch,
+            io_opening,
+            cable_exit,
             lid_jetson,
             lid_battery,
         }
     }
+}
+
+/// A board-frame point (origin at the DC-jack end of the I/O edge, x along it, y into the
+/// board) in the box frame.
+pub fn board_to_box(board: &Aabb, [x, y]: [f64; 2]) -> [f64; 2] {
+    [board.min[0] + x, board.min[1] + y]
+}
+
+/// Each connector's plug body in the box frame, from the board's edge outwards by the plug's
+/// depth, centred on the connector's height above the board's top face.
+pub fn plug_paths(kit: &Kit, board: &Aabb) -> Vec<Aabb> {
+    let j = &kit.jetson;
+    let pcb_top = board.min[2] + j.pcb_thickness_mm;
+    j.connectors
+        .iter()
+        .map(|c| {
+            let [w, h, depth] = c.plug_mm;
+            let x = board.min[0] + c.along_mm;
+            let zc = pcb_top + c.top_mm / 2.0;
+            let (y0, y1) = match c.edge {
+                BoardEdge::Io => (board.min[1] - depth, board.min[1]),
+                BoardEdge::Far => (board.max[1], board.max[1] + depth),
+            };
+            Aabb::new([x - w / 2.0, y0, zc - h / 2.0], [x + w / 2.0, y1, zc + h / 2.0])
+        })
+        .collect()
 }
 
 /// The camera mount and the camera on it, in the mount frame.

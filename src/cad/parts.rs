@@ -65,7 +65,7 @@ pub fn cyl_x(y: f64, z: f64, x0: f64, x1: f64, d: f64) -> Manifold {
     Manifold::cylinder(d / 2.0, d / 2.0, x1 - x0, SEGMENTS).rotate(0.0, 90.0, 0.0).translate(x0, y, z)
 }
 
-fn union_all(parts: impl IntoIterator<Item = Manifold>) -> Manifold {
+pub fn union_all(parts: impl IntoIterator<Item = Manifold>) -> Manifold {
     parts.into_iter().fold(Manifold::empty(), |acc, p| acc.union(&p))
 }
 
@@ -113,15 +113,11 @@ pub fn box_solid(kit: &Kit) -> Manifold {
     let f = l.jetson_bay.min[2];
     let z1 = l.board.min[2];
     let standoffs = union_all(l.standoffs.iter().map(|[x, y]| cyl_z(*x, *y, f - 0.01, z1, b.standoff_diameter_mm)));
-    let pilots = union_all(l.standoffs.iter().map(|[x, y]| cyl_z(*x, *y, f + 1.0, z1 + 1.0, b.standoff_pilot_mm)));
-    let cuts = union_all(
-        l.vent_slots
-            .iter()
-            .chain([&l.usb_cutout, &l.ethernet_cutout, &l.cable_notch])
-            .chain(l.strap_slots.iter())
-            .map(cuboid),
-    );
-    shell.union(&standoffs).difference(&pilots).difference(&cuts)
+    let inserts =
+        union_all(l.standoffs.iter().map(|[x, y]| cyl_z(*x, *y, z1 - b.insert_depth_mm, z1 + 1.0, b.insert_hole_mm)));
+    let cuts =
+        union_all(l.vent_slots.iter().chain([&l.io_opening, &l.cable_exit]).chain(l.strap_slots.iter()).map(cuboid));
+    shell.union(&standoffs).difference(&inserts).difference(&cuts)
 }
 
 fn lid_solid(lid: &LidLayout) -> Manifold {

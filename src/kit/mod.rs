@@ -68,11 +68,15 @@ pub struct Jetson {
     pub mass_g: f64,
     /// Board `[length x, width y, height z]`.
     pub size_mm: [f64; 3],
-    /// Mounting-hole rectangle `[x, y]`, centre to centre.
-    pub hole_spacing_mm: [f64; 2],
-    /// Centre of the hole rectangle relative to the board's centre.
-    pub hole_offset_mm: [f64; 2],
+    /// Mounting-hole centres `[x, y]` in the board frame: origin at the DC-jack end of the I/O
+    /// edge, x along that edge, y into the board (NVIDIA's carrier drawing).
+    pub holes_mm: Vec<[f64; 2]>,
     pub hole_diameter_mm: f64,
+    pub pcb_thickness_mm: f64,
+    /// How far parts (SSD, Wi-Fi card) reach below the board.
+    pub below_board_mm: f64,
+    /// The plugs along the board's edges.
+    pub connectors: Vec<Connector>,
     /// Free air wanted above the board.
     pub heatsink_headroom_mm: f64,
     /// Worst-case draw of the carrier board, SSD, Wi-Fi card and fan beyond a mode's average.
@@ -80,6 +84,30 @@ pub struct Jetson {
     /// The power mode the kit runs in.
     pub configured_mode: String,
     pub power_modes: Vec<PowerMode>,
+}
+
+/// A connector on the board and the plug that goes into it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Connector {
+    pub name: String,
+    /// The board edge it faces: `io` (y = 0 in the board frame) or `far` (y = the board's width).
+    pub edge: BoardEdge,
+    /// Its centre along that edge, from the board frame's origin (the DC-jack end).
+    pub along_mm: f64,
+    /// Its top above the board's top face.
+    pub top_mm: f64,
+    /// The plug's body beyond the connector: `[width, height, depth]`.
+    pub plug_mm: [f64; 3],
+    pub estimate: bool,
+}
+
+/// A long edge of the board.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BoardEdge {
+    Io,
+    Far,
 }
 
 /// The RealSense camera.
@@ -220,14 +248,17 @@ pub struct BoxParams {
     pub dcdc_bay_mm: f64,
     pub standoff_height_mm: f64,
     pub standoff_diameter_mm: f64,
-    pub standoff_pilot_mm: f64,
+    /// The standoffs in the board frame: the design's answer to `jetson.holes_mm`.
+    pub standoffs_mm: Vec<[f64; 2]>,
+    /// The heat-set inserts' hole in the standoffs: diameter and depth (the BOM's insert).
+    pub insert_hole_mm: f64,
+    pub insert_depth_mm: f64,
     pub vent_slot_width_mm: f64,
     pub vent_slot_count: u32,
+    /// The DC cable's exit through the battery bay's end wall (to the jack on the I/O edge).
     pub cable_hole_diameter_mm: f64,
-    /// `[width, height]` of the USB-C cut-out.
-    pub usb_cutout_mm: [f64; 2],
-    /// `[width, height]` of the Ethernet cut-out.
-    pub ethernet_cutout_mm: [f64; 2],
+    /// Room around the plugs in the I/O opening of the outer wall.
+    pub io_opening_margin_mm: f64,
     /// `[length, width]` of each of the two strap slots in the floor.
     pub strap_slot_mm: [f64; 2],
 }

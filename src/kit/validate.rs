@@ -5,6 +5,9 @@
 
 use super::Kit;
 
+/// ISO M2.5's major diameter: the board's screws.
+const M2_5_MAJOR_MM: f64 = 2.5;
+
 struct Problems(Vec<String>);
 
 impl Problems {
@@ -68,17 +71,25 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
     p.non_negative("jetson.price_eur", j.price_eur);
     p.non_negative("jetson.mass_g", j.mass_g);
     p.positive_all("jetson.size_mm", &j.size_mm);
-    p.positive_all("jetson.hole_spacing_mm", &j.hole_spacing_mm);
     p.positive("jetson.hole_diameter_mm", j.hole_diameter_mm);
+    p.positive("jetson.pcb_thickness_mm", j.pcb_thickness_mm);
+    p.non_negative("jetson.below_board_mm", j.below_board_mm);
     p.non_negative("jetson.heatsink_headroom_mm", j.heatsink_headroom_mm);
     p.non_negative("jetson.extras_worst_w", j.extras_worst_w);
-    for i in 0..2 {
-        let half = j.hole_spacing_mm[i] / 2.0 + j.hole_offset_mm[i].abs() + j.hole_diameter_mm / 2.0;
-        p.check(half <= j.size_mm[i] / 2.0, || {
-            format!(
-                "jetson.hole_spacing_mm[{i}] = {}: the holes lie outside the {} mm board",
-                j.hole_spacing_mm[i], j.size_mm[i]
-            )
+    p.check(j.hole_diameter_mm > M2_5_MAJOR_MM, || {
+        format!("jetson.hole_diameter_mm = {}: an M2.5 screw does not pass", j.hole_diameter_mm)
+    });
+    for (i, [x, y]) in j.holes_mm.iter().enumerate() {
+        let r = j.hole_diameter_mm / 2.0;
+        p.check(*x - r >= 0.0 && *x + r <= j.size_mm[0] && *y - r >= 0.0 && *y + r <= j.size_mm[1], || {
+            format!("jetson.holes_mm[{i}] = [{x}, {y}]: outside the {} x {} mm board", j.size_mm[0], j.size_mm[1])
+        });
+    }
+    for (i, c) in j.connectors.iter().enumerate() {
+        p.positive_all(&format!("jetson.connectors[{i}].plug_mm"), &c.plug_mm);
+        p.positive(&format!("jetson.connectors[{i}].top_mm"), c.top_mm);
+        p.check((0.0..=j.size_mm[0]).contains(&c.along_mm), || {
+            format!("jetson.connectors[{i}].along_mm = {}: not on the {} mm edge", c.along_mm, j.size_mm[0])
         });
     }
     p.check(!j.power_modes.is_empty(), || "jetson.power_modes: at least one mode is needed".to_string());
@@ -218,7 +229,8 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
         ("partition_mm", x.partition_mm),
         ("standoff_height_mm", x.standoff_height_mm),
         ("standoff_diameter_mm", x.standoff_diameter_mm),
-        ("standoff_pilot_mm", x.standoff_pilot_mm),
+        ("insert_hole_mm", x.insert_hole_mm),
+        ("insert_depth_mm", x.insert_depth_mm),
         ("vent_slot_width_mm", x.vent_slot_width_mm),
         ("cable_hole_diameter_mm", x.cable_hole_diameter_mm),
     ] {
@@ -227,13 +239,22 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
     p.non_negative("box.jetson_margin_mm", x.jetson_margin_mm);
     p.non_negative("box.battery_margin_mm", x.battery_margin_mm);
     p.non_negative("box.dcdc_bay_mm", x.dcdc_bay_mm);
-    p.positive_all("box.usb_cutout_mm", &x.usb_cutout_mm);
-    p.positive_all("box.ethernet_cutout_mm", &x.ethernet_cutout_mm);
-    p.positive_all("box.strap_slot_mm", &x.strap_slot_mm);
-    p.check(x.standoff_pilot_mm < x.standoff_diameter_mm, || {
+    p.non_negative("box.io_opening_margin_mm", x.io_opening_margin_mm);
+    p.check(x.standoffs_mm.len() == j.holes_mm.len(), || {
+        format!("box.standoffs_mm has {} standoffs for the board's {} holes", x.standoffs_mm.len(), j.holes_mm.len())
+    });
+    p.check(x.insert_depth_mm < x.standoff_height_mm + x.floor_mm - 0.8, || {
         format!(
-            "box.standoff_pilot_mm = {}: not smaller than the standoff ({} mm)",
-            x.standoff_pilot_mm, x.standoff_diameter_mm
+            "box.insert_depth_mm = {}: deeper than the standoff and the floor under it leave ({} mm)",
+            x.insert_depth_mm,
+            x.standoff_height_mm + x.floor_mm - 0.8
+        )
+    });
+    p.positive_all("box.strap_slot_mm", &x.strap_slot_mm);
+    p.check(x.insert_hole_mm < x.standoff_diameter_mm, || {
+        format!(
+            "box.insert_hole_mm = {}: not smaller than the standoff ({} mm)",
+            x.insert_hole_mm, x.standoff_diameter_mm
         )
     });
 

@@ -221,6 +221,57 @@ fn the_screws_of_the_bom_are_checked_against_the_plates_measured_on_the_mesh() {
     assert_eq!(failing_fit_checks(&["mount.tripod_screw_length_mm=9.525"]), ["tripod_screw_seats"]);
 }
 
+fn failing_fit_checks_of(change: impl FnOnce(&mut Kit)) -> Vec<String> {
+    let mut k = Kit::builtin();
+    change(&mut k);
+    k.validate().unwrap();
+    fit::fit_checks(&k).into_iter().filter(|c| !c.ok).map(|c| c.name).collect()
+}
+
+#[test]
+fn the_board_mounting_is_checked_against_nvidias_holes_not_the_boxs_standoffs() {
+    // The Nano B01's 86 x 58 pattern, centred (what the box used to assume): no standoff
+    // under any of the carrier's holes, and the standoffs stand where parts are under the board.
+    let b01 = vec![[7.0, 10.5], [93.0, 10.5], [7.0, 68.5], [93.0, 68.5]];
+    assert_eq!(
+        failing_fit_checks_of(|k| k.jetson.holes_mm = b01.clone()),
+        ["standoffs_under_holes", "board_underside_clear"]
+    );
+    // The design moved alone is caught the same way (the moved standoff also stands in the
+    // space kept free under the board); 0.2 mm is within the screw's play.
+    assert_eq!(
+        failing_fit_checks_of(|k| k.box_.standoffs_mm[3] = [96.0, 74.0]),
+        ["standoffs_under_holes", "board_underside_clear"]
+    );
+    assert!(failing_fit_checks_of(|k| k.box_.standoffs_mm[3] = [96.0, 74.8]).is_empty());
+    // Standoffs lower than the parts under the board: the SSD would sit on the floor.
+    assert_eq!(failing_fit_checks(&["box.standoff_height_mm=4.0"]), ["board_underside_clear"]);
+    assert_eq!(failing_fit_checks(&["jetson.below_board_mm=6.5"]), ["board_underside_clear"]);
+}
+
+#[test]
+fn every_plug_goes_in_through_the_io_opening_and_a_moved_connector_is_caught() {
+    let names = |k: &Kit| k.jetson.connectors.iter().map(|c| c.name.clone()).collect::<Vec<_>>();
+    assert!(names(&Kit::builtin()).iter().any(|n| n.contains("DC jack")));
+    // A connector on the other long edge: its plug runs into the partition.
+    assert_eq!(
+        failing_fit_checks_of(|k| k.jetson.connectors[4].edge = pepper_kit::kit::BoardEdge::Far),
+        ["plugs_go_in"]
+    );
+    // A plug taller than the bay: the opening follows it, but its body runs into the floor
+    // and the lid.
+    assert_eq!(failing_fit_checks_of(|k| k.jetson.connectors[0].plug_mm[1] = 60.0), ["plugs_go_in"]);
+    // The box's I/O opening is generated from the plugs: one more plug along the edge gets its room.
+    assert!(
+        failing_fit_checks_of(|k| {
+            let mut c = k.jetson.connectors[5].clone();
+            c.along_mm = 35.0;
+            k.jetson.connectors.push(c);
+        })
+        .is_empty()
+    );
+}
+
 #[test]
 fn a_kit_whose_box_outgrows_the_bed_fails_the_cad_check_not_the_kit_loading() {
     // The kit is data (it loads); the box sized from a 250 mm pack does not fit a 220 mm bed.

@@ -21,7 +21,8 @@ fn the_built_in_kit_has_the_papers_figures_and_marks_estimates() {
     assert_eq!(kit.budget_eur, 800.0);
     assert_eq!(kit.required_runtime_min, 70.0);
     assert_eq!(kit.jetson.size_mm, [100.0, 79.0, 21.0]);
-    assert_eq!(kit.jetson.hole_spacing_mm, [86.0, 58.0]);
+    // The Orin Nano carrier's 92 x 58 pattern, off-centre, from the DC-jack end of the I/O edge.
+    assert_eq!(kit.jetson.holes_mm, [[4.0, 17.0], [96.0, 17.0], [4.0, 75.0], [96.0, 75.0]]);
     assert_eq!(kit.battery.cells, 3);
     assert!((kit.battery.nominal_v() - 11.1).abs() < 1e-9);
     // Prices are not in the hardware facts: every priced table is an estimate.
