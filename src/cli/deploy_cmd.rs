@@ -256,7 +256,7 @@ fn prune(a: PruneArgs, settings: &Settings, out: &Output) -> Result<()> {
     if !consent(a.yes)(&format!("remove all but the newest {} releases on {}", a.keep, h.name()))? {
         return Err(Error::usage("not confirmed: nothing was removed"));
     }
-    let pruned = device::prune(&mut h, a.keep)?;
+    let pruned = device::prune_alone(&mut h, a.keep)?;
     out.record(&serde_json::json!({"event": "pruned", "pruned": pruned}));
     out.text(if pruned.is_empty() { "nothing to prune".to_string() } else { format!("pruned {}", pruned.join(", ")) });
     Ok(())

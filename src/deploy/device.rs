@@ -6,7 +6,7 @@
 //!
 //! Interrupting (the `cancel` flag, Ctrl-C) before the switch leaves the old release current and
 //! a staging folder the next deploy removes; after the switch, it rolls back like a failed
-//! health check. One deploy at a time per Jetson.
+//! health check. One deploy, rollback or prune at a time per Jetson ([`super::lock`]).
 
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -22,6 +22,7 @@ use super::layout::{
     CURRENT, KIT, PREVIOUS, RELEASES, Release, SERVICE, STAGING_PREFIX, STATUS_FILE, UNIT_PATH, is_release_name,
     prune_plan, release_of_link,
 };
+use super::lock::{holder, with_lock};
 use crate::error::{Error, Result};
 use crate::remote::CommandOutput;
 use crate::remote::sudo::{Host, Privilege};
@@ -374,6 +375,20 @@ pub fn deploy(
     if !confirm(&what)? {
         return Err(Error::usage("not confirmed: nothing was changed"));
     }
+    with_lock(host, &holder(), |host| install(host, bundle, current, previous, policy, cancel, hooks))
+}
+
+/// The writing half of [`deploy`], under the deploy lock.
+fn install(
+    host: &mut Host,
+    bundle: &Bundle,
+    current: Option<String>,
+    previous: Option<String>,
+    policy: &Policy,
+    cancel: &AtomicBool,
+    hooks: &mut Hooks<'_>,
+) -> Result<Outcome> {
+    let hash = bundle.hash();
     root(host, "making the releases folder", &["mkdir", "-p", "--", RELEASES])?;
     remove_stale_staging(host)?;
     (hooks.step)("uploading", &format!("uploading {} files", bundle.files.len()));
@@ -441,10 +456,13 @@ pub fn rollback(
     ))? {
         return Err(Error::usage("not confirmed: nothing was changed"));
     }
-    let health = activate(host, &previous, current.as_deref(), policy, cancel, hooks)?;
-    if let Some(cur) = &current {
-        switch_link(host, PREVIOUS, cur)?;
-    }
+    let health = with_lock(host, &holder(), |host| {
+        let health = activate(host, &previous, current.as_deref(), policy, cancel, hooks)?;
+        if let Some(cur) = &current {
+            switch_link(host, PREVIOUS, cur)?;
+        }
+        Ok(health)
+    })?;
     Ok(Outcome {
         result: "rolled-back".into(),
         release: previous,
@@ -452,6 +470,11 @@ pub fn rollback(
         pruned: Vec::new(),
         health: Some(health),
     })
+}
+
+/// [`prune`] on its own (`deploy prune`), under the deploy lock.
+pub fn prune_alone(host: &mut Host, keep: usize) -> Result<Vec<String>> {
+    with_lock(host, &holder(), |host| prune(host, keep))
 }
 
 /// Removes all but the newest `keep` releases, never current nor previous; returns their names.

@@ -14,6 +14,8 @@ pub const CURRENT: &str = "/opt/pepper-kit/current";
 pub const PREVIOUS: &str = "/opt/pepper-kit/previous";
 pub const STATUS_FILE: &str = "/run/pepper-kit/status.json";
 pub const SERVICE: &str = "pepper-kit.service";
+/// The lock one deploy (or rollback, or prune) at a time holds (see `deploy::lock`).
+pub const DEPLOY_LOCK: &str = "/opt/pepper-kit/.deploy.lock";
 pub const UNIT_PATH: &str = "/etc/systemd/system/pepper-kit.service";
 /// A release folder being uploaded: `releases/.incoming-<name>`, renamed when complete.
 pub const STAGING_PREFIX: &str = ".incoming-";

@@ -15,3 +15,4 @@ pub mod device;
 pub mod elf;
 pub mod health;
 pub mod layout;
+pub mod lock;

@@ -516,3 +516,37 @@ fn the_simulated_systemd_runs_units_and_fails_them_like_systemd() {
     run(&["systemctl", "start", "env2.service"]);
     assert_eq!(run(&["systemctl", "is-active", "env2.service"]).1, "active");
 }
+
+/// One deploy at a time: while another process holds the device's deploy lock, `deploy prune`
+/// is refused naming the holder and changes nothing; once the holder is gone it runs. (The
+/// big deploy test cuts a connection mid-upload and deploys again: the watcher on the device
+/// frees a dead connection's lock.)
+#[test]
+fn a_second_deploy_is_refused_while_the_lock_is_held_and_runs_once_it_is_free() {
+    let s = Sshd::jetpack(JetPack::Six);
+    let kh = s.trusted_known_hosts();
+    let lock = s.path("opt/pepper-kit/.deploy.lock");
+    std::fs::create_dir_all(lock.parent().unwrap()).unwrap();
+    std::fs::write(s.path("opt/pepper-kit/.deploy.lock.owner"), "pepper-kit deploy by ci@laptop, pid 4242\n").unwrap();
+    // The same file through the bind mount: an flock here (std's File::lock is flock(2)) is
+    // the device's.
+    let holder = std::fs::OpenOptions::new().create(true).append(true).open(&lock).unwrap();
+    holder.try_lock().unwrap();
+    let prune = || {
+        let mut a: Vec<String> =
+            ["--json", "deploy", "prune", "--yes", "--keep", "1"].iter().map(|x| x.to_string()).collect();
+        a.extend(s.flags(&kh));
+        super::common::run(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let o = prune();
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    let e = error_of(&o);
+    assert!(e.contains("another deploy is running on") && e.contains("ci@laptop, pid 4242"), "{e}");
+    drop(holder);
+    let o = prune();
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    // And the lock it took is given back at once: a second prune right after runs too.
+    let o = prune();
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    assert!(!s.path("opt/pepper-kit/.deploy.lock.owner").exists(), "the owner note is removed with the lock");
+}
