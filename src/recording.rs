@@ -6,6 +6,11 @@
 //! from the frame rate. Recorded detections are JSON lines, the `detect --json` schema plus
 //! `"frame": "NNNNNN"` and `"stamp": seconds`, one line per frame.
 //!
+//! A folder may also hold the head's joint angles while it was recorded, `joints.csv`
+//! (`stamp,HeadYaw,HeadPitch`, seconds on the stamps' clock and radians, any rate; read by
+//! [`crate::perception::joints::read_joints_csv`]): with a calibration in `Head`, each frame's
+//! camera pose in `base_link` follows them.
+//!
 //! Colour images and detection records must have camera_info's size: keypoints are
 //! deprojected with its intrinsics, so another size is refused naming the frame and both sizes.
 
@@ -34,6 +39,8 @@ pub struct FrameFolder {
     pub dir: PathBuf,
     pub intrinsics: Intrinsics,
     pub frames: Vec<FrameEntry>,
+    /// The folder's joints file, if it has one.
+    pub joints: Option<PathBuf>,
 }
 
 /// One line of a detections file (and of `detect --json`, which has no frame or stamp).
@@ -119,7 +126,8 @@ impl FrameFolder {
                 stamp: stamps.get(*name).copied().unwrap_or(i as f64 / fps),
             })
             .collect();
-        Ok(FrameFolder { dir: dir.to_path_buf(), intrinsics, frames })
+        let joints = Some(dir.join(crate::perception::joints::JOINTS_FILE)).filter(|p| p.is_file());
+        Ok(FrameFolder { dir: dir.to_path_buf(), intrinsics, frames, joints })
     }
 
     /// The frame called `name`.

@@ -17,6 +17,8 @@ use crate::perception::ahead::run_ahead;
 use crate::perception::annotate::{depth_picture, draw_frame};
 use crate::perception::depth::DepthImage;
 use crate::perception::frames::OutputFrame;
+use crate::perception::head::HeadJoints;
+use crate::perception::joints::{HeadSource, JOINTS_FILE, read_joints_csv};
 use crate::perception::pipeline::{FrameState, Perceiver};
 use crate::recording::{FrameEntry, FrameFolder, read_detections};
 use crate::ros::replay::{ReplayOptions, ReplaySummary, replay};
@@ -43,6 +45,9 @@ pub struct PerceiveArgs {
     /// Camera extrinsics (pose of camera_link in base_link, YAML): report people in base_link [with --bag, default: ros.extrinsics].
     #[arg(long, value_name = "FILE")]
     pub extrinsics: Option<PathBuf>,
+    /// With a calibration in Head and no joints (joints.csv, /joint_states in the bag): the head's angles, degrees [default: 0,0].
+    #[arg(long, value_name = "YAW,PITCH", value_parser = parse_head_angles, allow_hyphen_values = true)]
+    pub head_still: Option<HeadJoints>,
     /// Frame rate used for stamps when the folder has no stamps.txt.
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
@@ -68,8 +73,65 @@ pub struct PerceiveArgs {
     pub model: ModelArgs,
 }
 
+/// `--head-still YAW,PITCH` (degrees), inside the joints' ranges.
+fn parse_head_angles(s: &str) -> std::result::Result<HeadJoints, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [yaw, pitch] = parts[..] else {
+        return Err(format!("'{s}' is not YAW,PITCH (two angles in degrees, e.g. 0,-10)"));
+    };
+    let deg =
+        |v: &str| v.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or(format!("'{v}' is not an angle in degrees"));
+    let j = HeadJoints { yaw: deg(yaw)?.to_radians(), pitch: deg(pitch)?.to_radians() };
+    if !j.within_limits(0.0) {
+        return Err(format!("{s} is outside the head's joint ranges (HeadYaw +-119.5, HeadPitch -40.5..36.5 degrees)"));
+    }
+    Ok(j)
+}
+
+/// Where a run on a frame folder takes the head's angles from, for a frame on the head.
+fn folder_head(
+    folder: &FrameFolder,
+    frame: &OutputFrame,
+    args: &PerceiveArgs,
+    settings: &Settings,
+) -> Result<Option<HeadSource>> {
+    if !frame.is_on_head() {
+        if let Some(p) = &folder.joints {
+            tracing::info!(
+                "{} is not used: the extrinsics place the camera in {}, not in Head",
+                p.display(),
+                frame.name
+            );
+        }
+        return Ok(None);
+    }
+    Ok(Some(match &folder.joints {
+        Some(path) => {
+            if args.head_still.is_some() {
+                return Err(Error::usage(format!("--head-still and {} both give the head's angles", path.display()))
+                    .with_hint("drop --head-still to follow the recorded joints"));
+            }
+            let buffer = read_joints_csv(path, settings.frame.joints_tolerance_s)?;
+            HeadSource::Joints { name: JOINTS_FILE.to_string(), buffer }
+        }
+        None => {
+            let joints = args.head_still.unwrap_or_default();
+            tracing::warn!(
+                "{} has no {JOINTS_FILE}: the head is taken as still at yaw {:.1}, pitch {:.1} degrees (people in base_link are wrong wherever it moved)",
+                folder.dir.display(),
+                joints.yaw.to_degrees(),
+                joints.pitch.to_degrees()
+            );
+            HeadSource::Still { joints, reason: format!("no {JOINTS_FILE}") }
+        }
+    }))
+}
+
 fn summary(state: &FrameState) -> String {
     let mut s = format!("{}  t={:.3}s  {} tracked", state.frame, state.stamp, state.people.len());
+    if let Some(h) = &state.head {
+        s.push_str(&format!("  head yaw {:.1} pitch {:.1} ({})", h.yaw_deg, h.pitch_deg, h.source));
+    }
     for p in &state.people {
         let yaw = |y: Option<f32>| y.map_or("-".to_string(), |y| format!("{y:.0}"));
         let flag = |b: Option<bool>, yes: &str, no: &str| match b {
@@ -120,9 +182,10 @@ pub fn run(args: PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<
     let dir = args.frames.as_ref().ok_or_else(|| Error::usage("give --frames DIR or --bag FILE.bag"))?;
     let folder = FrameFolder::open(dir, args.fps)?;
     let frame = OutputFrame::for_run(args.extrinsics.as_deref(), &settings.frame)?;
+    let head = folder_head(&folder, &frame, &args, settings)?;
     let params = settings.perceive_params();
     let intrinsics = folder.intrinsics;
-    let mut perceiver = Perceiver::new(params, intrinsics, frame.clone());
+    let mut perceiver = Perceiver::new(params, intrinsics, frame);
     let scale = settings.lift.depth_scale;
 
     // The work list: (frame entry, detections or None to run the network).
@@ -192,10 +255,28 @@ pub fn run(args: PerceiveArgs, settings: &mut Settings, out: &Output) -> Result<
             }
             (None, None) => unreachable!("a detector exists when no detections are given"),
         };
-        let state = perceiver.process(&entry.name, stamp, &people, &depth)?;
+        let head_state = match &head {
+            Some(source) => {
+                let (joints, state) = source.at(stamp).map_err(|stale| {
+                    Error::input(
+                        folder.joints.as_deref().unwrap_or(&folder.dir),
+                        format!("frame {} at {stamp:.3} s: {stale}", entry.name),
+                    )
+                    .with_hint(format!(
+                        "the joints must cover every frame (within frame.joints_tolerance_s = {} s), on the clock of stamps.txt",
+                        settings.frame.joints_tolerance_s
+                    ))
+                })?;
+                perceiver.place_head(joints);
+                Some(state)
+            }
+            None => None,
+        };
+        let mut state = perceiver.process(&entry.name, stamp, &people, &depth)?;
+        state.head = head_state;
         if let Some(dir) = &args.annotate {
             let mut canvas = color.unwrap_or_else(|| depth_picture(&depth, settings.lift.max_depth_m));
-            draw_frame(&mut canvas, &state, &intrinsics, &frame, settings.fov.fov_deg);
+            draw_frame(&mut canvas, &state, &intrinsics, &perceiver.frame, settings.fov.fov_deg);
             write_atomic(&canvas, &dir.join(format!("{}.png", entry.name)))?;
         }
         out.record(&state);
@@ -219,6 +300,9 @@ fn bag_summary(s: &ReplaySummary) -> String {
     for r in &s.refusals {
         text.push_str(&format!("\n    refused {}x: {}", r.count, r.text));
     }
+    if let Some(j) = &s.joint_states {
+        text.push_str(&format!("\nhead joints: {} ({} samples, {} skipped)", j.source, j.samples, j.skipped));
+    }
     if let Some(p) = &s.out_bag {
         text.push_str(&format!("\nwrote {} ({} messages)", p.display(), s.messages_written));
     }
@@ -238,6 +322,8 @@ fn run_bag(bag: &std::path::Path, args: &PerceiveArgs, settings: &mut Settings, 
         level_frame_id: settings.frame.level_frame_id.clone(),
         depth_scale: settings.lift.depth_scale,
         out_bag: args.out_bag.clone(),
+        head_still: args.head_still,
+        joints_tolerance_s: settings.frame.joints_tolerance_s,
     };
     let detector = args.model.detector(settings)?;
     let summary = replay(bag, &opts, Box::new(detector), &mut |p| {

@@ -123,6 +123,7 @@ fn run_node(args: RunArgs, settings: &mut Settings, out: &Output, writer: &mut O
         frame,
         level_frame_id: settings.frame.level_frame_id.clone(),
         depth_scale: settings.lift.depth_scale,
+        joints_tolerance_s: settings.frame.joints_tolerance_s,
     };
     let mut on_tick = |t: &Totals| {
         if let Some(w) = writer.as_mut()

@@ -8,13 +8,24 @@
 //! `/camera/accel/sample`, or `frame.accel_optical` in the settings) people are reported in a
 //! level frame instead ([`OutputFrame::levelled`]): at the camera, z up against gravity, x the
 //! camera's forward direction along the floor.
+//!
+//! The camera mount sits on Pepper's head, so the calibration may give `camera_link` in `Head`
+//! (`parent: Head`, as `calibrate` writes it). People are then reported in `base_link`, and the
+//! camera's pose there changes with the head: each frame's pose is
+//! `head_in_base(the joints at the image's stamp) * head_mount` ([`OutputFrame::with_head`]).
 
 use std::path::Path;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
+use super::head::{HeadJoints, head_in_base};
 use crate::error::{Error, Result};
+
+/// The frame of Pepper's head in the URDF (and naoqi_driver's TF).
+pub const HEAD_FRAME: &str = "Head";
+/// The robot's root frame, where people are reported when the camera is on the head.
+pub const BASE_FRAME: &str = "base_link";
 
 /// An optical-frame point in `camera_link` axes.
 pub fn optical_to_camera_link(p: [f32; 3]) -> Vector3<f32> {
@@ -36,11 +47,18 @@ pub struct FrameSettings {
     pub accel_optical: Option<[f32; 3]>,
     /// The name of that level frame.
     pub level_frame_id: String,
+    /// With a calibration in `Head`: an image farther than this from the nearest head joint
+    /// sample (`/joint_states`, `joints.csv`) has stale joints and is not placed, seconds.
+    pub joints_tolerance_s: f64,
 }
 
 impl Default for FrameSettings {
     fn default() -> Self {
-        FrameSettings { accel_optical: None, level_frame_id: "camera_level".into() }
+        FrameSettings {
+            accel_optical: None,
+            level_frame_id: "camera_level".into(),
+            joints_tolerance_s: super::joints::DEFAULT_TOLERANCE_S,
+        }
     }
 }
 
@@ -52,6 +70,10 @@ impl FrameSettings {
         if self.level_frame_id.is_empty() {
             return Err("frame.level_frame_id must not be empty".into());
         }
+        let t = self.joints_tolerance_s;
+        if !(t.is_finite() && t > 0.0 && t <= 5.0) {
+            return Err(format!("frame.joints_tolerance_s = {t} must be a positive number of seconds, at most 5"));
+        }
         Ok(())
     }
 }
@@ -61,13 +83,16 @@ impl FrameSettings {
 pub struct OutputFrame {
     /// Name of the frame (`camera_link` or the extrinsic's parent, `base_link`).
     pub name: String,
-    /// Pose of `camera_link` in the output frame.
+    /// Pose of `camera_link` in the output frame (this frame's, when on the head).
     pub camera_pose: Isometry3<f32>,
+    /// The pose of `camera_link` in `Head` when the calibration's parent is `Head`: then the
+    /// output frame is `base_link` and `camera_pose` follows the head's joints, frame by frame.
+    pub head_mount: Option<Isometry3<f64>>,
 }
 
 impl Default for OutputFrame {
     fn default() -> Self {
-        OutputFrame { name: "camera_link".to_string(), camera_pose: Isometry3::identity() }
+        OutputFrame { name: "camera_link".to_string(), camera_pose: Isometry3::identity(), head_mount: None }
     }
 }
 
@@ -96,7 +121,8 @@ fn default_child() -> String {
 impl OutputFrame {
     /// Reads an extrinsics file (YAML): `translation: [x, y, z]` metres and either
     /// `rotation_rpy_deg: [roll, pitch, yaw]` or `quaternion_wxyz: [w, x, y, z]`, the pose of
-    /// `child` (which must be `camera_link`) in `parent`.
+    /// `child` (which must be `camera_link`) in `parent`. A `parent: Head` makes a frame on the
+    /// head (see [`OutputFrame::with_head`]), at zero joint angles until told otherwise.
     pub fn from_extrinsics_file(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         Self::from_extrinsics_text(&text, path)
@@ -133,7 +159,43 @@ impl OutputFrame {
         if !(x.is_finite() && y.is_finite() && z.is_finite()) {
             return Err(Error::input(path, "translation must be finite"));
         }
-        Ok(OutputFrame { name: f.parent, camera_pose: Isometry3::from_parts(Translation3::new(x, y, z), rotation) })
+        let pose = Isometry3::from_parts(Translation3::new(x, y, z), rotation);
+        if f.parent == HEAD_FRAME {
+            return Ok(OutputFrame::on_head(pose.cast::<f64>()));
+        }
+        if f.parent.is_empty() {
+            return Err(Error::input(path, "the parent frame is empty").with_hint(hint));
+        }
+        Ok(OutputFrame { name: f.parent, camera_pose: pose, head_mount: None })
+    }
+
+    /// People in `base_link` from a camera fixed in `Head` at `mount` (the head at zero angles
+    /// until [`OutputFrame::with_head`]).
+    pub fn on_head(mount: Isometry3<f64>) -> Self {
+        let mut f =
+            OutputFrame { name: BASE_FRAME.to_string(), camera_pose: Isometry3::identity(), head_mount: Some(mount) };
+        f.set_head(HeadJoints::default());
+        f
+    }
+
+    /// Whether the camera's pose follows the head's joints.
+    pub fn is_on_head(&self) -> bool {
+        self.head_mount.is_some()
+    }
+
+    /// Places the camera for these head angles (`base_link <- Head <- camera_link`); a frame
+    /// not on the head is unchanged.
+    pub fn set_head(&mut self, joints: HeadJoints) {
+        if let Some(mount) = &self.head_mount {
+            self.camera_pose = (head_in_base(joints) * mount).cast::<f32>();
+        }
+    }
+
+    /// [`OutputFrame::set_head`] on a copy.
+    pub fn with_head(&self, joints: HeadJoints) -> Self {
+        let mut f = self.clone();
+        f.set_head(joints);
+        f
     }
 
     /// The output frame of a run: `base_link` from an extrinsics file, else the level frame of
@@ -151,7 +213,7 @@ impl OutputFrame {
 
     /// Whether this is `camera_link` itself (no extrinsics, not levelled).
     pub fn is_camera_link(&self) -> bool {
-        self.name == "camera_link" && self.camera_pose == Isometry3::identity()
+        self.name == "camera_link" && self.camera_pose == Isometry3::identity() && self.head_mount.is_none()
     }
 
     /// The camera's own frame turned level, named `name`: z along `accel_optical` (what an
@@ -177,6 +239,7 @@ impl OutputFrame {
         Ok(OutputFrame {
             name: name.to_string(),
             camera_pose: Isometry3::from_parts(Translation3::identity(), rotation),
+            head_mount: None,
         })
     }
 
@@ -247,5 +310,35 @@ mod tests {
         assert!(OutputFrame::from_extrinsics_file(&path).unwrap_err().to_string().contains("camera_link"));
         std::fs::write(&path, "translation: [0, 0]\n").unwrap();
         assert!(OutputFrame::from_extrinsics_file(&path).unwrap_err().to_string().contains("extrinsics.yaml"));
+    }
+
+    #[test]
+    fn a_calibration_in_head_follows_the_joints_into_base_link() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("extrinsics.yaml");
+        // 10 cm ahead of and 20 cm above the head's pivot, looking 10 degrees down.
+        std::fs::write(
+            &path,
+            "parent: Head\nchild: camera_link\ntranslation: [0.1, 0, 0.2]\nrotation_rpy_deg: [0, 10, 0]\n",
+        )
+        .unwrap();
+        let f = OutputFrame::from_extrinsics_file(&path).unwrap();
+        assert_eq!(f.name, "base_link");
+        assert!(f.is_on_head() && !f.is_camera_link());
+        // At zero joints: the pivot is (-0.038, 0, 0.1699) in base_link.
+        let c = f.camera_position();
+        assert!((c - Vector3::new(0.062, 0.0, 0.3699)).norm() < 1e-5, "{c}");
+        // Head turned 90 degrees left: the camera is 10 cm to the left of the pivot and looks along +y.
+        let left = f.with_head(HeadJoints { yaw: std::f64::consts::FRAC_PI_2, pitch: 0.0 });
+        let c = left.camera_position();
+        assert!((c - Vector3::new(-0.038, 0.1, 0.3699)).norm() < 1e-5, "{c}");
+        let ahead = left.from_optical([0.0, 0.0, 1.0]) - c;
+        let down = 10f32.to_radians();
+        assert!((ahead - Vector3::new(0.0, down.cos(), -down.sin())).norm() < 1e-5, "{ahead}");
+        // A frame in base_link ignores the joints.
+        std::fs::write(&path, "parent: base_link\nchild: camera_link\ntranslation: [0.1, 0, 1.2]\n").unwrap();
+        let fixed = OutputFrame::from_extrinsics_file(&path).unwrap();
+        assert_eq!(fixed.with_head(HeadJoints { yaw: 1.0, pitch: 0.3 }), fixed);
+        assert!(!fixed.is_on_head());
     }
 }

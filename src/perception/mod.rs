@@ -19,6 +19,7 @@ pub mod depth;
 pub mod fov;
 pub mod frames;
 pub mod head;
+pub mod joints;
 pub mod kalman;
 pub mod keypoints;
 pub mod letterbox;

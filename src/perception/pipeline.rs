@@ -81,6 +81,9 @@ pub struct FrameState {
     pub frame_id: String,
     pub engaged_id: Option<u32>,
     pub people: Vec<PersonState>,
+    /// The head's angles this frame was placed with, when the camera is on the head.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub head: Option<super::joints::HeadState>,
     /// The lifted people of this frame, for drawing (not serialised).
     #[serde(skip)]
     pub lifted: Vec<Person3D>,
@@ -99,6 +102,9 @@ pub struct PerceiveParams {
 pub struct Perceiver {
     pub params: PerceiveParams,
     pub intrinsics: Intrinsics,
+    /// The output frame and the camera's pose in it, read afresh by every frame: a camera on
+    /// the moving head gets its pose set before each frame ([`Perceiver::place_head`]), and
+    /// lifting, the tracker's range, the distances and the field of view all use that pose.
     pub frame: OutputFrame,
     tracker: Tracker,
     /// The last detection of each reported person (for a frame where they are missed).
@@ -163,6 +169,12 @@ impl Perceiver {
             last_detection: HashMap::new(),
             engaged: None,
         }
+    }
+
+    /// Places the camera for the head's angles of the next frame (a camera not on the head
+    /// stays where it is).
+    pub fn place_head(&mut self, joints: super::head::HeadJoints) {
+        self.frame.set_head(joints);
     }
 
     /// Processes one frame's detections with its aligned depth image.
@@ -282,6 +294,7 @@ impl Perceiver {
             stamp,
             frame_id: self.frame.name.clone(),
             engaged_id: self.engaged,
+            head: None,
             lifted: drawn,
             people,
         }

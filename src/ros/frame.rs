@@ -3,6 +3,10 @@
 //! camera_info and the depth-to-colour extrinsics) become a [`FrameState`] and its
 //! [`FrameMessages`]. Shared by the live node and the bag replay (`perceive --bag`), so both
 //! give the same people for the same messages.
+//!
+//! With a calibration in `Head` the camera's pose in `base_link` is set for each pair from the
+//! head's angles at the colour image's stamp ([`Camera::head`]); a pair whose angles are stale
+//! or missing is refused (said once, counted) rather than placed with an old head pose.
 
 use std::time::{Duration, Instant};
 
@@ -14,6 +18,7 @@ use super::settings::{DepthMode, RosSettings};
 use crate::error::Result;
 use crate::perception::Person2D;
 use crate::perception::frames::OutputFrame;
+use crate::perception::joints::{HeadSource, HeadState};
 use crate::perception::pipeline::{FrameState, PerceiveParams, Perceiver};
 use crate::perception::register::Registered;
 
@@ -36,6 +41,8 @@ pub struct Camera {
     pub extrinsics: Option<realsense2_camera::Extrinsics>,
     /// The accelerometer's reading, averaged, in its optical frame (m/s^2).
     pub accel: Option<[f32; 3]>,
+    /// The head's angles over time (a camera on the head only).
+    pub head: Option<HeadSource>,
 }
 
 impl Camera {
@@ -62,6 +69,8 @@ pub struct InputTopics {
     pub depth: String,
     pub depth_info: String,
     pub extrinsics: String,
+    /// The head's joints (sensor_msgs/JointState), read with a calibration in Head.
+    pub joint_states: String,
 }
 
 /// Why a frame was not processed; `kind` groups repeats (each kind is said once).
@@ -157,6 +166,31 @@ impl FrameProcessor {
         levelled.or_else(|| self.perceiver.as_ref().map(|p| p.frame.clone())).unwrap_or_else(|| self.frame.clone())
     }
 
+    /// The head's angles at `stamp` for a frame on the head; a refusal when they are stale.
+    fn head_at(
+        &self,
+        frame: &OutputFrame,
+        camera: &Camera,
+        stamp: f64,
+    ) -> std::result::Result<Option<(crate::perception::head::HeadJoints, HeadState)>, Refusal> {
+        if !frame.is_on_head() {
+            return Ok(None);
+        }
+        let topic = &self.topics.joint_states;
+        let Some(source) = &camera.head else {
+            return refuse("no-joints", format!("the calibration is in Head but {topic} is not read"));
+        };
+        match source.at(stamp) {
+            Ok(found) => Ok(Some(found)),
+            Err(stale) => refuse(
+                "stale-joints",
+                format!(
+                    "no fresh head angles on {topic} for the image at {stamp:.3}: {stale}; frames are not placed in base_link with an old head pose (is naoqi_driver publishing {topic}?)"
+                ),
+            ),
+        }
+    }
+
     /// The depth camera and extrinsics of unaligned depth, checked against the image.
     fn unaligned(
         &self,
@@ -205,18 +239,23 @@ impl FrameProcessor {
             );
         }
         let unaligned = self.unaligned(depth, camera)?;
+        let stamp = stamp_secs(&colour.header);
+        let mut frame = self.output_frame(camera);
+        let head = self.head_at(&frame, camera, stamp)?;
+        if let Some((joints, _)) = &head {
+            frame.set_head(*joints);
+        }
         let started = Instant::now();
         let people =
             self.detector.detect(&rgb).or_else(|e| refuse("detect", format!("the pose network failed: {e}")))?;
         let network = started.elapsed();
-        let frame = self.output_frame(camera);
         let perceiver = match &mut self.perceiver {
             Some(p) if p.intrinsics == intrinsics && p.frame.name == frame.name => p,
             slot => slot.insert(Perceiver::new(self.params.clone(), intrinsics, frame.clone())),
         };
-        // The head tilts: the level frame follows the accelerometer, the tracks stay.
+        // The head tilts or turns: the level frame follows the accelerometer, a frame on the
+        // head its joints; the tracks stay.
         perceiver.frame = frame.clone();
-        let stamp = stamp_secs(&colour.header);
         let name = format!("{}.{:09}", colour.header.stamp.secs as u32, colour.header.stamp.nsecs);
         let state = match &unaligned {
             None => perceiver.process_lookup(&name, stamp, &people, &depth_image),
@@ -230,6 +269,8 @@ impl FrameProcessor {
                 perceiver.process_lookup(&name, stamp, &people, &lookup)
             }
         };
+        let mut state = state;
+        state.head = head.map(|(_, s)| s);
         let mut messages = frame_messages(&state, &colour.header.stamp, (colour.width, colour.height), &self.style);
         if self.level_by_accel.is_some() && !frame.is_camera_link() {
             // Where the level frame is, for RViz and tf: under camera_link, rotated only.

@@ -28,6 +28,7 @@ use super::settings::{DepthMode, RosSettings};
 use super::sync::Pairer;
 use crate::error::{Error, Result};
 use crate::perception::frames::OutputFrame;
+use crate::perception::joints::{HeadSource, JointBuffer, Refused, head_from_joint_state};
 use crate::perception::pipeline::PerceiveParams;
 
 /// Everything the node needs besides the network.
@@ -42,6 +43,40 @@ pub struct NodeOptions {
     pub level_frame_id: String,
     /// Metres per unit of 16UC1 depth.
     pub depth_scale: f32,
+    /// With a calibration in Head: an image farther than this from the nearest joint sample is
+    /// refused, seconds (`frame.joints_tolerance_s`).
+    pub joints_tolerance_s: f64,
+}
+
+/// How long the node keeps head joint samples, seconds (images arrive some 50-100 ms late).
+const JOINT_HORIZON_S: f64 = 2.0;
+
+/// Files a JointState's head angles; why not (a kind, said once, and a text).
+fn file_joint_state(s: &Shared, m: &sensor_msgs::JointState) -> std::result::Result<(), (&'static str, String)> {
+    let joints = head_from_joint_state(&m.name, &m.position).map_err(|e| ("no-head", e))?;
+    let stamp = stamp_secs(&m.header);
+    let mut inbox = s.inbox();
+    if let Some(HeadSource::Joints { buffer, .. }) = inbox.1.head.as_mut() {
+        match buffer.push(stamp, joints) {
+            // A clock that jumped back by more than the tolerance (a publisher or a bag
+            // restarted): start again from this sample.
+            Err(Refused::NotIncreasing { newest, .. }) if newest - stamp > buffer.tolerance_s && stamp > 0.0 => {
+                *buffer = JointBuffer::new(buffer.tolerance_s, buffer.horizon_s);
+                let _ = buffer.push(stamp, joints);
+            }
+            Err(e @ Refused::NotIncreasing { .. }) => {
+                let why = if stamp == 0.0 {
+                    "its header stamp is 0: the publisher does not stamp"
+                } else {
+                    "two publishers?"
+                };
+                return Err(("joints-order", format!("{e} ({why})")));
+            }
+            Err(e) => return Err(("joints-range", e.to_string())),
+            Ok(()) => {}
+        }
+    }
+    Ok(())
 }
 
 /// A status line: rates over the last period and totals.
@@ -69,6 +104,13 @@ pub struct Status {
     pub people_tracked: usize,
     /// The naoqi_driver's topic prefix found on the master, if any.
     pub naoqi_prefix: Option<String>,
+    /// With a calibration in Head: the last placed frame's head angles and where they came from.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub head: Option<crate::perception::joints::HeadState>,
+    /// Frames not placed for stale or missing head joints (also counted in `messages_refused`).
+    pub frames_stale_joints: u64,
+    /// JointState messages refused (no HeadYaw/HeadPitch, out of range, stamps going back).
+    pub joint_states_refused: u64,
 }
 
 /// The node's running totals, for the status file (sampled about once a second).
@@ -91,6 +133,8 @@ struct Counters {
     colour: AtomicU64,
     depth: AtomicU64,
     refused: AtomicU64,
+    stale_joints: AtomicU64,
+    joints_refused: AtomicU64,
 }
 
 /// A message with the moment it arrived.
@@ -120,6 +164,7 @@ struct Published {
     taken: Instant,
     network: Duration,
     people: usize,
+    head: Option<crate::perception::joints::HeadState>,
 }
 
 /// Says each kind of problem once, then counts it quietly.
@@ -145,6 +190,8 @@ pub struct Topics {
     /// The prefix of the per-body topics (`<bodies>/<id>/skeleton2d`, `.../position`).
     pub bodies: String,
     pub tf: String,
+    /// The latched static transforms (the calibration Head -> camera_link).
+    pub tf_static: String,
     pub markers: String,
     pub turned_away: String,
 }
@@ -157,6 +204,7 @@ impl Topics {
             tracked: n.resolve("humans/bodies/tracked"),
             bodies: n.resolve("humans/bodies"),
             tf: n.resolve("/tf"),
+            tf_static: n.resolve("/tf_static"),
             markers: n.resolve("~markers"),
             turned_away: n.resolve("~turned_away"),
         }
@@ -171,6 +219,7 @@ pub fn input_topics(ros: &RosSettings, n: &RosNames) -> InputTopics {
         depth: n.resolve(ros.depth_image_topic()),
         depth_info: n.resolve(&ros.depth_info_topic),
         extrinsics: n.resolve(&ros.extrinsics_topic),
+        joint_states: n.resolve(&ros.joint_states_topic),
     }
 }
 
@@ -291,13 +340,7 @@ impl Worker {
                         return;
                     }
                     if let Some((_, colour, depth)) = guard.0.take() {
-                        let camera = Camera {
-                            colour_info: guard.1.colour_info.clone(),
-                            depth_info: guard.1.depth_info.clone(),
-                            extrinsics: guard.1.extrinsics.clone(),
-                            accel: guard.1.accel,
-                        };
-                        break Some((colour, depth, camera));
+                        break Some((colour, depth, guard.1.clone()));
                     }
                     let (g, timeout) = shared
                         .ready
@@ -342,6 +385,7 @@ impl Worker {
                         taken,
                         network: f.network,
                         people: f.state.people.len(),
+                        head: f.state.head.clone(),
                     };
                     if out.send(published).is_err() {
                         return;
@@ -349,6 +393,9 @@ impl Worker {
                 }
                 Err(refusal) => {
                     shared.counters.refused.fetch_add(1, Ordering::Relaxed);
+                    if matches!(refusal.kind, "stale-joints" | "no-joints") {
+                        shared.counters.stale_joints.fetch_add(1, Ordering::Relaxed);
+                    }
                     self.once.warn(refusal.kind, refusal.text);
                 }
             }
@@ -474,7 +521,14 @@ impl Span {
     }
 
     /// The status over this span; `run` is the whole run's span (for the totals).
-    fn status(&self, run: &Span, shared: &Shared, people: usize, naoqi: &Option<String>) -> Status {
+    fn status(
+        &self,
+        run: &Span,
+        shared: &Shared,
+        people: usize,
+        naoqi: &Option<String>,
+        head: &Option<crate::perception::joints::HeadState>,
+    ) -> Status {
         let dt = self.start.elapsed().as_secs_f64().max(1e-6);
         let rate = |now: &AtomicU64, then: u64| (now.load(Ordering::Relaxed) - then) as f64 / dt;
         Status {
@@ -491,6 +545,9 @@ impl Span {
             network_ms_mean: mean(&self.network_ms),
             people_tracked: people,
             naoqi_prefix: naoqi.clone(),
+            head: head.clone(),
+            frames_stale_joints: shared.counters.stale_joints.load(Ordering::Relaxed),
+            joint_states_refused: shared.counters.joints_refused.load(Ordering::Relaxed),
         }
     }
 }
@@ -614,6 +671,43 @@ async fn run_async(
             subscribe(&nh, accel, 20, &shared, |s: &Shared, m: sensor_msgs::Imu| s.inbox().1.add_accel(&m)).await?,
         );
     }
+    let mut static_tf = None;
+    if let Some(mount) = &opts.frame.head_mount {
+        shared.inbox().1.head = Some(HeadSource::Joints {
+            name: t.joint_states.clone(),
+            buffer: JointBuffer::new(opts.joints_tolerance_s, JOINT_HORIZON_S),
+        });
+        let once = Mutex::new(Once::default());
+        let topic = t.joint_states.clone();
+        tasks.push(
+            subscribe(&nh, &t.joint_states, 50, &shared, move |s: &Shared, m: sensor_msgs::JointState| {
+                if let Err(e) = file_joint_state(s, &m) {
+                    s.counters.joints_refused.fetch_add(1, Ordering::Relaxed);
+                    let mut once = once.lock().expect("no thread panics holding it");
+                    once.warn(e.0, format!("{topic}: {} (said once; the message is skipped)", e.1));
+                }
+            })
+            .await?,
+        );
+        // The calibration on the latched /tf_static, once: tf then chains naoqi_driver's
+        // base_link -> Head to camera_link.
+        let tf_static = topics.tf_static.clone();
+        let publisher = nh
+            .advertise::<tf2_msgs::TFMessage>(&tf_static, 1, true)
+            .await
+            .map_err(|e| node_error(&format!("advertising {tf_static}"), e))?;
+        let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+        let stamp =
+            roslibrust::codegen::integral_types::Time { secs: now.as_secs() as _, nsecs: now.subsec_nanos() as _ };
+        if let Err(e) = publisher.publish(&super::publish::head_mount_tf(mount, &stamp)).await {
+            tracing::warn!("publishing the calibration on {tf_static} failed: {e}");
+        }
+        tracing::info!(
+            "the camera is on the head: people in base_link from {} (HeadYaw, HeadPitch); Head -> camera_link on {tf_static}",
+            t.joint_states
+        );
+        static_tf = Some(publisher);
+    }
     let mut outputs = Outputs::new(nh.clone(), topics.clone()).await?;
     tracing::info!(
         "listening on {} and {} ({:?} depth); publishing {}, {}, {}, {}",
@@ -651,6 +745,7 @@ async fn run_async(
     let (mut window, mut whole) = (Span::new(&shared.counters), Span::new(&shared.counters));
     whole.start = started;
     let mut people = 0;
+    let mut head = None;
     let mut next_check = Instant::now() + MASTER_CHECK;
     let mut next_tick = Instant::now();
     let mut master_lost = false;
@@ -692,6 +787,7 @@ async fn run_async(
                 window.add(&p);
                 whole.add(&p);
                 people = p.people;
+                head = p.head;
             }
             Ok(None) => break,
             Err(_) => {}
@@ -707,7 +803,7 @@ async fn run_async(
         }
         if Instant::now() >= next_status {
             next_status += period;
-            let s = window.status(&whole, &shared, people, &naoqi);
+            let s = window.status(&whole, &shared, people, &naoqi, &head);
             window = Span::new(&shared.counters);
             tracing::info!(
                 "in {:.1}/{:.1} Hz (colour/depth), processed {:.1} Hz, {} dropped, {} refused, latency {} ms (network {} ms), {} tracked",
@@ -731,8 +827,9 @@ async fn run_async(
         t.abort();
     }
     watcher.abort();
-    let last = whole.status(&whole, &shared, people, &naoqi);
+    let last = whole.status(&whole, &shared, people, &naoqi, &head);
     drop(outputs);
+    drop(static_tf);
     drop(nh);
     match fatal {
         Some(e) => Err(e),

@@ -14,6 +14,9 @@
 //! - RViz markers: the skeleton, the torso arrow (green), the gaze arrow (red) and the 120
 //!   degree field of view as a sector; a DELETEALL first so people who left disappear.
 //! - The IDs of the people who do not see the robot (turned away), the original's warning.
+//! - With a calibration in `Head`: the calibration itself, `Head -> camera_link`, once on the
+//!   latched `/tf_static` ([`head_mount_tf`]), so tf chains naoqi_driver's `base_link -> Head`
+//!   to the camera.
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
@@ -164,6 +167,20 @@ pub(crate) fn transform(
             rotation: quat_of(q),
         },
     }
+}
+
+/// The calibration `Head -> camera_link` as a `/tf_static` message stamped `stamp`.
+pub fn head_mount_tf(mount: &nalgebra::Isometry3<f64>, stamp: &Time) -> tf2_msgs::TFMessage {
+    let m = mount.cast::<f32>();
+    let h = header(stamp, crate::perception::frames::HEAD_FRAME);
+    let mut t = transform(&h, "camera_link".to_string(), &m.translation.vector, &m.rotation);
+    // Full precision for the static transform (the f32 round trip only loses micrometres, but
+    // there is no need).
+    let v = mount.translation.vector;
+    t.transform.translation = geometry_msgs::Vector3 { x: v.x, y: v.y, z: v.z };
+    let q = mount.rotation;
+    t.transform.rotation = geometry_msgs::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w };
+    tf2_msgs::TFMessage { transforms: vec![t] }
 }
 
 fn colour(r: f32, g: f32, b: f32, a: f32) -> std_msgs::ColorRGBA {

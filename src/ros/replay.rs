@@ -14,6 +14,14 @@
 //! generated types' MD5 sums and full definitions. The [`BagWriter`] writes a temporary file
 //! renamed into place at the end, so a failed replay leaves an existing output untouched.
 //!
+//! With a calibration in `Head`, the bag's `/joint_states` (`ros.joint_states_topic`) are read
+//! first, all of them, and each pair's camera pose in `base_link` comes from the head's angles
+//! interpolated at the colour image's stamp (the live node, which cannot wait for later
+//! samples, extrapolates from the newest ones instead). A bag without that topic gives a head
+//! taken as still (zero angles, or `--head-still`), said on stderr and in every frame's
+//! `"head"`. The output bag then also holds the calibration `Head -> camera_link` on the
+//! latched `/tf_static`, written once with the first frame's outputs, as `run` publishes it.
+//!
 //! Bad input never panics: a missing topic is named with the bag's image topics and a hint, a
 //! message that does not decode is named by topic and time, and a frame the pipeline refuses
 //! (a wrong encoding, no camera_info yet) is said once per kind and counted; when no frame at
@@ -31,11 +39,14 @@ use super::msgs::{realsense2_camera, sensor_msgs};
 use super::names::RosNames;
 use super::node::{Topics, levelling_accel_topic};
 use super::publish::FrameMessages;
+use super::publish::head_mount_tf;
 use super::settings::{DepthMode, RosSettings};
 use super::sync::Pairer;
 use crate::bag::{Bag, BagWriter, RawMessage, Time};
 use crate::error::{Error, Result};
 use crate::perception::frames::OutputFrame;
+use crate::perception::head::HeadJoints;
+use crate::perception::joints::{HeadSource, JointBuffer, head_from_joint_state};
 use crate::perception::pipeline::PerceiveParams;
 
 /// Everything a replay needs besides the bag and the network.
@@ -50,6 +61,10 @@ pub struct ReplayOptions {
     pub depth_scale: f32,
     /// Write the input and the output topics into this bag.
     pub out_bag: Option<PathBuf>,
+    /// A frame on the head, in a bag without joints: the head's angles (zero when unset).
+    pub head_still: Option<HeadJoints>,
+    /// An image farther than this from the nearest joint sample is refused, seconds.
+    pub joints_tolerance_s: f64,
 }
 
 /// A kind of refusal: its first text and how often it happened.
@@ -74,6 +89,59 @@ pub struct ReplaySummary {
     /// The output bag and the messages written into it (input copies and outputs).
     pub out_bag: Option<PathBuf>,
     pub messages_written: u64,
+    /// With a calibration in Head: the head joint samples read and the ones skipped.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub joint_states: Option<JointsRead>,
+}
+
+/// The head joints of a bag.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct JointsRead {
+    pub topic: String,
+    pub samples: usize,
+    /// Messages without HeadYaw/HeadPitch, out of the URDF's ranges or going back in time.
+    pub skipped: u64,
+    /// Where the angles came from (the topic, or `still (why)`).
+    pub source: String,
+}
+
+/// Reads the bag's head joints: the source of every frame's angles, and what was read.
+fn bag_joints(bag: &Bag, topic: &str, opts: &ReplayOptions) -> Result<(HeadSource, JointsRead)> {
+    let mut read = JointsRead { topic: topic.to_string(), ..Default::default() };
+    if !bag.connections().iter().any(|c| c.topic == topic) {
+        let joints = opts.head_still.unwrap_or_default();
+        tracing::warn!(
+            "{} has no {topic}: the head is taken as still at yaw {:.1}, pitch {:.1} degrees (people in base_link are wrong wherever it moved; set ros.joint_states_topic if the joints are on another topic)",
+            bag.path().display(),
+            joints.yaw.to_degrees(),
+            joints.pitch.to_degrees()
+        );
+        let reason = format!("no {topic} in the bag");
+        read.source = format!("still ({reason})");
+        return Ok((HeadSource::Still { joints, reason }, read));
+    }
+    if opts.head_still.is_some() {
+        return Err(Error::usage(format!("--head-still and the bag's {topic} both give the head's angles"))
+            .with_hint("drop --head-still to follow the recorded joints"));
+    }
+    let mut buffer = JointBuffer::new(opts.joints_tolerance_s, f64::INFINITY);
+    let mut said = false;
+    for m in bag.messages(&[topic]) {
+        let m = m?;
+        let js: sensor_msgs::JointState = decode(bag, &m)?;
+        let filed = head_from_joint_state(&js.name, &js.position)
+            .and_then(|j| buffer.push(stamp_secs(&js.header), j).map_err(|e| e.to_string()));
+        if let Err(e) = filed {
+            read.skipped += 1;
+            if !said {
+                tracing::warn!("{topic} at {}: {e} (skipped; said once, counted)", show_time(m.time));
+                said = true;
+            }
+        }
+    }
+    read.samples = buffer.len();
+    read.source = topic.to_string();
+    Ok((HeadSource::Joints { name: topic.to_string(), buffer }, read))
 }
 
 /// The settings key of each input topic, for hints.
@@ -182,12 +250,17 @@ impl OutBag {
     }
 
     fn put<T: RosMessageType>(&mut self, topic: &str, time: Time, msg: &T) -> Result<()> {
+        self.put_as(topic, time, msg, false)
+    }
+
+    /// [`OutBag::put`] on a latched connection when `latching` (a new topic's first message).
+    fn put_as<T: RosMessageType>(&mut self, topic: &str, time: Time, msg: &T, latching: bool) -> Result<()> {
         let id = match self.outputs.get(topic) {
             Some(&id) => id,
             None => {
                 let d = T::DESCRIPTION;
                 let id = self.writer.add_connection(topic, d.ros_type_name, d.md5sum, d.definition);
-                self.writer.set_publisher(id, Some(&self.callerid), false)?;
+                self.writer.set_publisher(id, Some(&self.callerid), latching)?;
                 self.outputs.insert(topic.to_string(), id);
                 id
             }
@@ -276,6 +349,13 @@ pub fn replay(
     let mut pairer: Pairer<Held, Held> = Pairer::new(opts.ros.sync_slop_s, 4);
     let mut camera = Camera::default();
     let mut summary = ReplaySummary::default();
+    if opts.frame.is_on_head() {
+        let (source, read) = bag_joints(&bag, &input.joint_states, opts)?;
+        camera.head = Some(source);
+        summary.joint_states = Some(read);
+    }
+    // The calibration on /tf_static, written with the first frame's outputs.
+    let mut tf_static = opts.frame.head_mount.as_ref();
     let mut refusals: Vec<RefusalCount> = Vec::new();
     for m in bag.messages(&read) {
         let m = m?;
@@ -298,6 +378,10 @@ pub fn replay(
                 Ok(p) => {
                     summary.pairs_processed += 1;
                     if let Some(o) = out.as_mut() {
+                        if let Some(mount) = tf_static.take() {
+                            let tf = head_mount_tf(mount, &colour.header.stamp);
+                            o.put_as(&topics.tf_static, colour_time, &tf, true)?;
+                        }
                         o.frame(&topics, colour_time, &p.messages)?;
                     }
                     on_frame(&p);

@@ -36,9 +36,13 @@ pub struct RosSettings {
     /// Without extrinsics and without `frame.accel_optical`, its reading levels the output
     /// frame (`frame.level_frame_id`, published on /tf under camera_link). Empty: not read.
     pub accel_topic: String,
+    /// The robot's joints (sensor_msgs/JointState, naoqi_driver's ~15 Hz): with a calibration in
+    /// Head (`extrinsics` with `parent: Head`), HeadYaw and HeadPitch at each image's stamp place
+    /// the camera in base_link.
+    pub joint_states_topic: String,
     /// Colour and depth stamps this close (seconds) belong to one frame.
     pub sync_slop_s: f64,
-    /// Pose of camera_link in base_link (YAML, as `perceive --extrinsics`): report people in base_link.
+    /// Pose of camera_link in base_link, or in Head (YAML, as `perceive --extrinsics`): report people in base_link.
     pub extrinsics: Option<PathBuf>,
     /// Seconds between status lines (`-v`, and `--json` status records).
     pub status_period_s: f64,
@@ -66,6 +70,7 @@ impl Default for RosSettings {
             depth_info_topic: "camera/depth/camera_info".into(),
             extrinsics_topic: "camera/extrinsics/depth_to_color".into(),
             accel_topic: "camera/accel/sample".into(),
+            joint_states_topic: "/joint_states".into(),
             sync_slop_s: 0.02,
             extrinsics: None,
             status_period_s: 5.0,
@@ -97,6 +102,7 @@ impl RosSettings {
             ("ros.depth_topic", &self.depth_topic),
             ("ros.depth_info_topic", &self.depth_info_topic),
             ("ros.extrinsics_topic", &self.extrinsics_topic),
+            ("ros.joint_states_topic", &self.joint_states_topic),
         ]
         .into_iter()
         .chain((!self.accel_topic.is_empty()).then_some(("ros.accel_topic", &self.accel_topic)))
