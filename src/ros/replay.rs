@@ -108,7 +108,8 @@ pub struct JointsRead {
 /// Reads the bag's head joints: the source of every frame's angles, and what was read.
 fn bag_joints(bag: &Bag, topic: &str, opts: &ReplayOptions) -> Result<(HeadSource, JointsRead)> {
     let mut read = JointsRead { topic: topic.to_string(), ..Default::default() };
-    if !bag.connections().iter().any(|c| c.topic == topic) {
+    let listed = bag.connections().iter().any(|c| c.topic == topic);
+    if !listed || bag.messages(&[topic]).next().is_none() {
         let joints = opts.head_still.unwrap_or_default();
         tracing::warn!(
             "{} has no {topic}: the head is taken as still at yaw {:.1}, pitch {:.1} degrees (people in base_link are wrong wherever it moved; set ros.joint_states_topic if the joints are on another topic)",
@@ -125,7 +126,7 @@ fn bag_joints(bag: &Bag, topic: &str, opts: &ReplayOptions) -> Result<(HeadSourc
             .with_hint("drop --head-still to follow the recorded joints"));
     }
     let mut buffer = JointBuffer::new(opts.joints_tolerance_s, f64::INFINITY);
-    let mut said = false;
+    let mut first: Option<String> = None;
     for m in bag.messages(&[topic]) {
         let m = m?;
         let js: sensor_msgs::JointState = decode(bag, &m)?;
@@ -133,11 +134,19 @@ fn bag_joints(bag: &Bag, topic: &str, opts: &ReplayOptions) -> Result<(HeadSourc
             .and_then(|j| buffer.push(stamp_secs(&js.header), j).map_err(|e| e.to_string()));
         if let Err(e) = filed {
             read.skipped += 1;
-            if !said {
-                tracing::warn!("{topic} at {}: {e} (skipped; said once, counted)", show_time(m.time));
-                said = true;
+            if first.is_none() {
+                let text = format!("{topic} at {}: {e}", show_time(m.time));
+                tracing::warn!("{text} (skipped; said once, counted)");
+                first = Some(text);
             }
         }
+    }
+    if buffer.is_empty() {
+        return Err(Error::input(
+            bag.path(),
+            format!("none of the {} messages on {topic} gives the head's angles: {}", read.skipped, first.unwrap_or_default()),
+        )
+        .with_hint("set ros.joint_states_topic to the robot's joint states (naoqi_driver's /joint_states), or drop the calibration in Head"));
     }
     read.samples = buffer.len();
     read.source = topic.to_string();

@@ -15,6 +15,7 @@ mod deploy;
 mod detect;
 mod doctor;
 mod flash;
+mod head_motion;
 mod jetson_sim;
 mod kit;
 mod model_build;

@@ -106,12 +106,16 @@ impl Default for SensorNoise {
     }
 }
 
-/// The camera: its intrinsics and its pitch (degrees, positive looking up) about the level
-/// world's y axis, at the world's origin.
+/// The camera: its intrinsics, its pitch (degrees, positive looking up) and its yaw
+/// (degrees, positive turning left, about the vertical axis; applied after the pitch), at the
+/// world's origin, `height_m` above the floor. The world's axes stay level and fixed: a camera
+/// turned on a moving head sees people who stand still in the world.
 pub struct Simulator {
     pub intr: Intrinsics,
     pub noise: SensorNoise,
     pub pitch_deg: f32,
+    pub yaw_deg: f32,
+    pub height_m: f32,
     rng: StdRng,
 }
 
@@ -124,13 +128,21 @@ const LEFT_RIGHT: [(usize, usize); 8] = [(1, 2), (3, 4), (5, 6), (7, 8), (9, 10)
 
 impl Simulator {
     pub fn new(intr: Intrinsics, noise: SensorNoise, seed: u64) -> Self {
-        Simulator { intr, noise, pitch_deg: 0.0, rng: StdRng::seed_from_u64(seed) }
+        Simulator {
+            intr,
+            noise,
+            pitch_deg: 0.0,
+            yaw_deg: 0.0,
+            height_m: CAMERA_HEIGHT,
+            rng: StdRng::seed_from_u64(seed),
+        }
     }
 
     /// The camera's forward (optical axis), left and up directions in the world.
     fn axes(&self) -> (Vector3<f32>, Vector3<f32>, Vector3<f32>) {
-        let p = self.pitch_deg.to_radians();
-        (Vector3::new(p.cos(), 0.0, p.sin()), Vector3::y(), Vector3::new(-p.sin(), 0.0, p.cos()))
+        let (p, y) = (self.pitch_deg.to_radians(), self.yaw_deg.to_radians());
+        let turn = |v: Vector3<f32>| Vector3::new(v.x * y.cos() - v.y * y.sin(), v.x * y.sin() + v.y * y.cos(), v.z);
+        (turn(Vector3::new(p.cos(), 0.0, p.sin())), turn(Vector3::y()), turn(Vector3::new(-p.sin(), 0.0, p.cos())))
     }
 
     /// What the accelerometer reads at rest, in the optical frame (x right, y down, z
@@ -143,10 +155,10 @@ impl Simulator {
 
     /// Nearest surface along a world ray direction (unit) from the camera, over all bodies,
     /// the wall and the floor.
-    fn cast(bodies: &[Body], ray: &Vector3<f32>) -> f32 {
+    fn cast(bodies: &[Body], ray: &Vector3<f32>, height_m: f32) -> f32 {
         let mut t = if ray.x > 1e-6 { WALL_X / ray.x } else { f32::INFINITY };
         if ray.z < -1e-6 {
-            t = t.min(-CAMERA_HEIGHT / ray.z);
+            t = t.min(-height_m / ray.z);
         }
         for b in bodies {
             let to_centre = b.head_centre - Vector3::z() * 0.8;
@@ -183,7 +195,7 @@ impl Simulator {
             return 0;
         }
         let ray = self.ray(x as f32, y as f32);
-        let t = Self::cast(bodies, &ray);
+        let t = Self::cast(bodies, &ray, self.height_m);
         let z = t * ray.dot(&self.axes().0); // optical depth
         if !z.is_finite() || z > 12.0 {
             return 0;
@@ -218,7 +230,18 @@ impl Simulator {
     /// Simulates one frame. With `full`, every depth pixel is rendered; otherwise only those
     /// within `patch_radius` of the reported keypoints (all the lifting stage reads).
     pub fn frame(&mut self, poses: &[Pose], full: bool, patch_radius: f32) -> SimFrame {
-        let bodies: Vec<Body> = poses.iter().map(body).collect();
+        // The body model stands on a floor CAMERA_HEIGHT below the camera: move it to this one.
+        let dz = Vector3::z() * (CAMERA_HEIGHT - self.height_m);
+        let bodies: Vec<Body> = poses
+            .iter()
+            .map(|p| {
+                let mut b = body(p);
+                b.joints.iter_mut().for_each(|j| *j += dz);
+                b.capsules.iter_mut().for_each(|c| (c.a, c.b) = (c.a + dz, c.b + dz));
+                b.head_centre += dz;
+                b
+            })
+            .collect();
         let (w, h) = (self.intr.width as f32, self.intr.height as f32);
         let mut truth = Vec::new();
         let mut detections = Vec::new();
@@ -230,7 +253,7 @@ impl Simulator {
             for (k, j) in b.joints.iter().enumerate() {
                 let Some((px, z)) = self.project(j) else { continue };
                 let inside = px[0] >= -0.5 && px[0] < w - 0.5 && px[1] >= -0.5 && px[1] < h - 0.5;
-                let hit = Self::cast(&bodies, &j.normalize());
+                let hit = Self::cast(&bodies, &j.normalize(), self.height_m);
                 let hidden = hit < j.norm() - hidden_margin(k);
                 let (score, sigma) = self.score(k, inside, hidden, z);
                 if inside {
