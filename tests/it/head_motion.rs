@@ -54,8 +54,13 @@ pub fn intrinsics() -> pepper_kit::perception::camera::Intrinsics {
 
 /// The extrinsics file the calibration writes: camera_link in Head.
 pub fn extrinsics_yaml() -> String {
+    extrinsics_yaml_looking_down(MOUNT_DOWN_DEG)
+}
+
+/// [`extrinsics_yaml`] with the camera looking `down_deg` down.
+pub fn extrinsics_yaml_looking_down(down_deg: f64) -> String {
     format!(
-        "parent: Head\nchild: camera_link\ntranslation: [{}, {}, {}]\nrotation_rpy_deg: [0, {MOUNT_DOWN_DEG}, 0]\n",
+        "parent: Head\nchild: camera_link\ntranslation: [{}, {}, {}]\nrotation_rpy_deg: [0, {down_deg}, 0]\n",
         MOUNT[0], MOUNT[1], MOUNT[2]
     )
 }
@@ -158,8 +163,9 @@ fn write_folder(dir: &Path, frames: &[HeadFrame], sweep: Sweep, joints: bool) {
     }
 }
 
+/// A point given as `[x, y, z]` (a FrameState's) or `{"x", "y", "z"}` (a ROS message's).
 fn xyz(v: &Value) -> Vector3<f64> {
-    Vector3::new(v[0].as_f64().unwrap(), v[1].as_f64().unwrap(), v[2].as_f64().unwrap())
+    Vector3::from(crate::ros_scene::xyz(v))
 }
 
 /// The reported positions of the one tracked person, frame by frame, with each frame's JSON.
@@ -494,19 +500,132 @@ print(json.dumps(out))
     assert_eq!(got["type"], "tf2_msgs/TFMessage");
     let msgs = got["messages"].as_array().unwrap();
     assert_eq!(msgs.len(), 1, "once: {got}");
-    check_mount_transform(&msgs[0]);
+    check_mount_transform(&msgs[0], MOUNT_DOWN_DEG);
 }
 
-/// A Head -> camera_link transform (JSON: parent, child, t, q as w x y z) is the calibration.
-pub fn check_mount_transform(m: &Value) {
+/// A Head -> camera_link transform (JSON: parent, child, t, q as w x y z) is the calibration
+/// looking `down_deg` down.
+pub fn check_mount_transform(m: &Value, down_deg: f64) {
     assert_eq!((m["parent"].as_str(), m["child"].as_str()), (Some("Head"), Some("camera_link")), "{m}");
     for (i, v) in MOUNT.iter().enumerate() {
         assert!((m["t"][i].as_f64().unwrap() - v).abs() < 1e-6, "{m}");
     }
     // rpy (0, 8, 0): a rotation of 8 degrees about y.
-    let half = MOUNT_DOWN_DEG.to_radians() / 2.0;
+    let half = down_deg.to_radians() / 2.0;
     let want = [half.cos(), 0.0, half.sin(), 0.0];
     for (i, v) in want.iter().enumerate() {
         assert!((m["q"][i].as_f64().unwrap() - v).abs() < 1e-6, "{m}");
     }
+}
+
+/// The pose of camera_link in base_link at these angles, composed from the URDF's numbers, for
+/// a mount looking `down_deg` down.
+pub fn camera_pose_in_base(yaw: f64, pitch: f64, down_deg: f64) -> nalgebra::Isometry3<f64> {
+    let (c, _, _) = camera_in_base(yaw, pitch);
+    let r = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+        * nalgebra::UnitQuaternion::from_axis_angle(&Vector3::y_axis(), pitch + down_deg.to_radians());
+    nalgebra::Isometry3::from_parts(nalgebra::Translation3::from(c), r)
+}
+
+/// `run` with a calibration in Head against a real master: rospy publishes the photo scene of
+/// tests/it/ros_scene.rs (a plane 2.5 m ahead of the camera) and naoqi_driver-like
+/// /joint_states panning the head (HeadYaw = 30 deg sin(2 pi t / 20 s) at each message's stamp,
+/// after three JointStates without the head's joints). The people come out in base_link where
+/// the head's pose at their image's stamp puts the plane (each position, taken back into
+/// camera_link with the test's own kinematics, lies on the plane), they sweep round with the
+/// head, and `rostopic echo -n1 /tf_static` shows the calibration Head -> camera_link.
+#[test]
+fn run_places_people_in_base_link_from_joint_states() {
+    use crate::ros_scene::{Plane, scene_dir};
+    use crate::rosenv::{Master, lines, serial};
+    use std::time::Duration;
+    let _one = serial();
+    let plane = Plane { yaw_deg: 30.0, distance_m: 2.5 };
+    let scene = scene_dir(plane);
+    let master = Master::start();
+    let ext = master.home.path().join("extrinsics.yaml");
+    // A level mount: the photo's plane is then vertical in base_link too, and a pelvis placed
+    // below the neck (the photo shows no hips) stays on it.
+    std::fs::write(&ext, extrinsics_yaml_looking_down(0.0)).unwrap();
+    // A slow pan (9 deg/s at most): the scene turns with the camera, so the people move in
+    // base_link (0.5 m/s at 3 m), and the tracker's filter must follow them without lag.
+    let (amplitude, period) = (30f64.to_radians(), 20.0);
+    let yaw_at = |t: f64| amplitude * (2.0 * PI * t / period).sin();
+    let node = master.pepper_kit_run(&["--extrinsics", ext.to_str().unwrap()]);
+    let joints = master.python("pub_joints.py", &["--duration", "25", "--period-s", "20", "--bad", "3"]);
+    let mut echo =
+        master.python("echo.py", &["--duration", "40", "/humans/fov:people_det_msgs/HumanDetectionFovArray"]);
+    echo.wait_for("ready", Duration::from_secs(30));
+    let publisher = master
+        .python("pub_frames.py", &[scene.path().to_str().unwrap(), "--rate", "5", "--count", "40"])
+        .finish(Duration::from_secs(120));
+    assert!(publisher.exited && publisher.status.success(), "pub_frames.py: {}", publisher.stderr);
+    std::thread::sleep(Duration::from_millis(1500));
+    // The latched calibration, as any ROS user would look at it.
+    let mut cmd = std::process::Command::new("/usr/bin/rostopic");
+    master.env(&mut cmd).args(["echo", "-n1", "/tf_static"]);
+    let tf = cmd.output().unwrap();
+    let tf_text = String::from_utf8_lossy(&tf.stdout).to_string();
+    let echo = echo.finish(Duration::ZERO);
+    node.sigterm();
+    let node = node.finish(Duration::from_secs(10));
+    let _ = joints.finish(Duration::ZERO);
+    assert!(node.exited, "pepper-kit run did not stop on SIGTERM");
+
+    // /tf_static: Head -> camera_link at the calibration.
+    assert!(tf.status.success(), "rostopic echo /tf_static: {}", String::from_utf8_lossy(&tf.stderr));
+    let field = |name: &str| -> Vec<f64> {
+        let i = tf_text.find(&format!("{name}:")).unwrap_or_else(|| panic!("no {name} in {tf_text}"));
+        tf_text[i..]
+            .lines()
+            .skip(1)
+            .take(if name == "rotation" { 4 } else { 3 })
+            .map(|l| l.split(':').nth(1).unwrap().trim().parse::<f64>().unwrap())
+            .collect()
+    };
+    assert!(tf_text.contains("frame_id: \"Head\""), "{tf_text}");
+    assert!(tf_text.contains("child_frame_id: \"camera_link\""), "{tf_text}");
+    let (t, q) = (field("translation"), field("rotation")); // q: x y z w
+    let m = serde_json::json!({"parent": "Head", "child": "camera_link", "t": t, "q": [q[3], q[0], q[1], q[2]]});
+    check_mount_transform(&m, 0.0);
+
+    // The people: in base_link, on the plane seen from the head's pose at their stamp.
+    let fov: Vec<Value> =
+        lines(&echo.stdout).into_iter().filter(|l| l["topic"] == "/humans/fov").map(|l| l["msg"].clone()).collect();
+    assert!(fov.len() >= 20, "{} messages on /humans/fov; node stderr:\n{}", fov.len(), node.stderr);
+    let (mut worst, mut bearings) = (0f64, Vec::new());
+    for m in &fov {
+        assert_eq!(m["header"]["frame_id"], "base_link");
+        let stamp = m["header"]["stamp"].as_f64().unwrap();
+        let pose = camera_pose_in_base(yaw_at(stamp), 0.0, 0.0);
+        let c = pose.translation.vector;
+        for p in m["people"].as_array().unwrap() {
+            let pos = xyz(&p["position"]);
+            // The surface point the pelvis stands for: 0.1 m nearer the camera, horizontally.
+            let h = Vector3::new(pos.x - c.x, pos.y - c.y, 0.0).normalize();
+            let surface = pose.inverse() * nalgebra::Point3::from(pos - h * 0.1);
+            let d = plane.distance_from([surface.x, surface.y, surface.z]).abs();
+            worst = worst.max(d);
+            if std::env::var("HEAD_DEBUG").is_ok() {
+                eprintln!("{stamp:.3} yaw {:.1} id {} off {d:.3}", yaw_at(stamp).to_degrees(), p["person_ID"]);
+            }
+            assert!(
+                d < 0.03,
+                "at {stamp} (yaw {:.1} deg) {pos:?} is {d:.3} m off the plane",
+                yaw_at(stamp).to_degrees()
+            );
+            bearings.push((pos.y - c.y).atan2(pos.x - c.x).to_degrees());
+        }
+    }
+    let spread = bearings.iter().copied().fold(f64::MIN, f64::max) - bearings.iter().copied().fold(f64::MAX, f64::min);
+    eprintln!(
+        "live: {} frames, worst plane distance {worst:.4} m, people's bearings spread {spread:.1} deg",
+        fov.len()
+    );
+    assert!(spread > 15.0, "the people turn with the head in base_link: bearings spread {spread:.1} deg");
+    // The JointStates without the head were said and counted, and nothing stale was placed.
+    assert!(node.stderr.contains("without HeadYaw"), "{}", node.stderr);
+    let summary = lines(&node.stdout).into_iter().rev().find_map(|l| l.get("summary").cloned()).expect("a summary");
+    assert!(summary["joint_states_refused"].as_u64().unwrap() >= 3, "{summary}");
+    assert_eq!(summary["head"]["source"], "/joint_states", "{summary}");
 }
