@@ -88,6 +88,12 @@ fn parse_head_angles(s: &str) -> std::result::Result<HeadJoints, String> {
     Ok(j)
 }
 
+/// `--head-still` without a camera on the head.
+fn head_still_unused(frame: &OutputFrame) -> Error {
+    Error::usage(format!("--head-still needs a calibration in Head, but the camera is placed in {}", frame.name))
+        .with_hint("give --extrinsics with `parent: Head` (what calibrate writes), or drop --head-still")
+}
+
 /// Where a run on a frame folder takes the head's angles from, for a frame on the head.
 fn folder_head(
     folder: &FrameFolder,
@@ -96,6 +102,9 @@ fn folder_head(
     settings: &Settings,
 ) -> Result<Option<HeadSource>> {
     if !frame.is_on_head() {
+        if args.head_still.is_some() {
+            return Err(head_still_unused(frame));
+        }
         if let Some(p) = &folder.joints {
             tracing::info!(
                 "{} is not used: the extrinsics place the camera in {}, not in Head",
@@ -315,6 +324,9 @@ fn run_bag(bag: &std::path::Path, args: &PerceiveArgs, settings: &mut Settings, 
         args.extrinsics.as_ref().or(settings.ros.extrinsics.as_ref()).map(|p| p.as_path()),
         &settings.frame,
     )?;
+    if args.head_still.is_some() && !frame.is_on_head() {
+        return Err(head_still_unused(&frame));
+    }
     let opts = ReplayOptions {
         ros: settings.ros.clone(),
         params: settings.perceive_params(),

@@ -313,6 +313,21 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_head_mount_goes_on_tf_static_as_head_to_camera_link() {
+        let q = nalgebra::UnitQuaternion::from_euler_angles(0.0, 10f64.to_radians(), 0.0);
+        let mount = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(0.05, 0.0, 0.24), q);
+        let tf = head_mount_tf(&mount, &Time { secs: 7, nsecs: 5 });
+        assert_eq!(tf.transforms.len(), 1);
+        let t = &tf.transforms[0];
+        assert_eq!((t.header.frame_id.as_str(), t.child_frame_id.as_str()), ("Head", "camera_link"));
+        assert_eq!((t.header.stamp.secs, t.header.stamp.nsecs), (7, 5));
+        let (v, r) = (&t.transform.translation, &t.transform.rotation);
+        assert_eq!((v.x, v.y, v.z), (0.05, 0.0, 0.24));
+        let half = 5f64.to_radians();
+        assert!((r.w - half.cos()).abs() < 1e-12 && (r.y - half.sin()).abs() < 1e-12 && r.x == 0.0 && r.z == 0.0);
+    }
+
+    #[test]
     fn the_gaze_frame_looks_along_the_gaze_with_y_down() {
         for yaw in [0.0f32, 37.0, -120.0, 180.0] {
             let q = gaze_rotation(yaw);
