@@ -14,6 +14,9 @@
 //! - RViz markers: the skeleton, the torso arrow (green), the gaze arrow (red) and the 120
 //!   degree field of view as a sector; a DELETEALL first so people who left disappear.
 //! - The IDs of the people who do not see the robot (turned away), the original's warning.
+//! - With a calibration in `Head`: the calibration itself, `Head -> camera_link`, once on the
+//!   latched `/tf_static` ([`head_mount_tf`]), so tf chains naoqi_driver's `base_link -> Head`
+//!   to the camera.
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
@@ -166,6 +169,20 @@ pub(crate) fn transform(
     }
 }
 
+/// The calibration `Head -> camera_link` as a `/tf_static` message stamped `stamp`.
+pub fn head_mount_tf(mount: &nalgebra::Isometry3<f64>, stamp: &Time) -> tf2_msgs::TFMessage {
+    let m = mount.cast::<f32>();
+    let h = header(stamp, crate::perception::frames::HEAD_FRAME);
+    let mut t = transform(&h, "camera_link".to_string(), &m.translation.vector, &m.rotation);
+    // Full precision for the static transform (the f32 round trip only loses micrometres, but
+    // there is no need).
+    let v = mount.translation.vector;
+    t.transform.translation = geometry_msgs::Vector3 { x: v.x, y: v.y, z: v.z };
+    let q = mount.rotation;
+    t.transform.rotation = geometry_msgs::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w };
+    tf2_msgs::TFMessage { transforms: vec![t] }
+}
+
 fn colour(r: f32, g: f32, b: f32, a: f32) -> std_msgs::ColorRGBA {
     std_msgs::ColorRGBA { r, g, b, a }
 }
@@ -294,6 +311,21 @@ pub fn frame_messages(state: &FrameState, stamp: &Time, image_size: (u32, u32), 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_head_mount_goes_on_tf_static_as_head_to_camera_link() {
+        let q = nalgebra::UnitQuaternion::from_euler_angles(0.0, 10f64.to_radians(), 0.0);
+        let mount = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(0.05, 0.0, 0.24), q);
+        let tf = head_mount_tf(&mount, &Time { secs: 7, nsecs: 5 });
+        assert_eq!(tf.transforms.len(), 1);
+        let t = &tf.transforms[0];
+        assert_eq!((t.header.frame_id.as_str(), t.child_frame_id.as_str()), ("Head", "camera_link"));
+        assert_eq!((t.header.stamp.secs, t.header.stamp.nsecs), (7, 5));
+        let (v, r) = (&t.transform.translation, &t.transform.rotation);
+        assert_eq!((v.x, v.y, v.z), (0.05, 0.0, 0.24));
+        let half = 5f64.to_radians();
+        assert!((r.w - half.cos()).abs() < 1e-12 && (r.y - half.sin()).abs() < 1e-12 && r.x == 0.0 && r.z == 0.0);
+    }
 
     #[test]
     fn the_gaze_frame_looks_along_the_gaze_with_y_down() {
