@@ -466,16 +466,19 @@ pub fn calibration(text: Option<&str>, nominal: &Nominal) -> Check {
         Ok(f) => f,
         Err(e) => return Check::new(name, Outcome::fail(e.to_string(), e.hint().unwrap_or(calibrate)), ""),
     };
-    let pose = frame.camera_pose.cast::<f64>();
+    let (parent, pose) = match frame.head_mount {
+        Some(mount) => (crate::perception::frames::HEAD_FRAME, mount),
+        None => (frame.name.as_str(), frame.camera_pose.cast::<f64>()),
+    };
     let (r, p, y) = pose.rotation.euler_angles();
     let (r, p, y) = (r.to_degrees(), p.to_degrees(), y.to_degrees());
     let t = pose.translation.vector;
     let at = format!(
-        "camera_link in {} at [{:.3}, {:.3}, {:.3}] m, roll {r:.1} pitch {p:.1} yaw {y:.1} deg",
-        frame.name, t.x, t.y, t.z
+        "camera_link in {parent} at [{:.3}, {:.3}, {:.3}] m, roll {r:.1} pitch {p:.1} yaw {y:.1} deg",
+        t.x, t.y, t.z
     );
     let mut wrong = Vec::new();
-    let detail = match frame.name.as_str() {
+    let detail = match parent {
         "Head" => {
             let n = &nominal.camera_in_head;
             let off_mm = (t - n.translation.vector) * 1000.0;
