@@ -14,6 +14,7 @@
 //! - [`doctor`]: checking a running kit end to end;
 //! - [`ros`]: the live ROS node and its messages;
 //! - [`bag`]: ROS1 bag files (format 2.0): reading, writing, `rosbag info`;
+//! - [`calibrate`]: the head camera's extrinsic calibration (AprilTag, hand-eye, verdict);
 //! - [`cli`]: the command line.
 //!
 //! The technician's parts (`kit`, `bom`, `cad`, `battery`, `flash`, `remote`, `provision`,
@@ -28,6 +29,8 @@ pub mod battery;
 pub mod bom;
 #[cfg(feature = "host")]
 pub mod cad;
+#[cfg(feature = "host")]
+pub mod calibrate;
 pub mod cli;
 pub mod config;
 #[cfg(feature = "host")]

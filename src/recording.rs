@@ -50,7 +50,8 @@ pub struct DetectionRecord {
     pub people: Vec<Person2D>,
 }
 
-fn stem_files(dir: &Path, exts: &[&str]) -> Result<HashMap<String, PathBuf>> {
+/// The files of `dir` with one of `exts`, by stem.
+pub fn stem_files(dir: &Path, exts: &[&str]) -> Result<HashMap<String, PathBuf>> {
     let mut out = HashMap::new();
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
@@ -69,7 +70,8 @@ fn stem_files(dir: &Path, exts: &[&str]) -> Result<HashMap<String, PathBuf>> {
     Ok(out)
 }
 
-fn read_stamps(path: &Path) -> Result<HashMap<String, f64>> {
+/// Reads a `stamps.txt` (`NNNNNN SECONDS` per line, `#` comments).
+pub fn read_stamps(path: &Path) -> Result<HashMap<String, f64>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let mut out = HashMap::new();
     for (n, line) in text.lines().enumerate() {
