@@ -161,6 +161,54 @@ impl ViewsFolder {
     }
 }
 
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PoseFile {
+    parent: String,
+    child: String,
+    translation: [f64; 3],
+    #[serde(default)]
+    rotation_rpy_deg: Option<[f64; 3]>,
+    #[serde(default)]
+    quaternion_wxyz: Option<[f64; 4]>,
+}
+
+/// Reads a pose in the extrinsics YAML format ([`crate::perception::frames`]: `parent`,
+/// `child`, `translation` metres, `rotation_rpy_deg` or `quaternion_wxyz`), in f64, requiring
+/// the given frame names (`--nominal`: Head / camera_link; `--tag-in-base`: base_link / tag).
+pub fn read_pose_file(path: &Path, parent: &str, child: &str) -> Result<nalgebra::Isometry3<f64>> {
+    use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+    let hint = format!(
+        "expected YAML: parent: {parent}, child: {child}, translation: [x, y, z] (metres) and rotation_rpy_deg: [r, p, y] or quaternion_wxyz: [w, x, y, z]"
+    );
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let f: PoseFile = serde_yaml_ng::from_str(&text)
+        .map_err(|e| Error::input(path, format!("malformed pose file: {e}")).with_hint(hint.clone()))?;
+    if f.parent != parent || f.child != child {
+        return Err(Error::input(
+            path,
+            format!("the pose is {} -> {}, expected {parent} -> {child}", f.parent, f.child),
+        )
+        .with_hint(hint));
+    }
+    let rotation = match (f.rotation_rpy_deg, f.quaternion_wxyz) {
+        (Some([r, p, y]), None) => UnitQuaternion::from_euler_angles(r.to_radians(), p.to_radians(), y.to_radians()),
+        (None, Some([w, x, y, z])) => {
+            let q = Quaternion::new(w, x, y, z);
+            if (q.norm() - 1.0).abs() > 1e-3 {
+                return Err(Error::input(path, format!("quaternion_wxyz has norm {:.4}, expected 1", q.norm())));
+            }
+            UnitQuaternion::from_quaternion(q)
+        }
+        _ => return Err(Error::input(path, "give exactly one of rotation_rpy_deg and quaternion_wxyz").with_hint(hint)),
+    };
+    if f.translation.iter().any(|v| !v.is_finite()) {
+        return Err(Error::input(path, "translation must be finite"));
+    }
+    let [x, y, z] = f.translation;
+    Ok(Isometry3::from_parts(Translation3::new(x, y, z), rotation))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,6 +13,8 @@ use super::{ModelArgs, Output, images, output, parse_size};
 mod battery_cmd;
 #[path = "bom_cmd.rs"]
 mod bom_cmd;
+#[path = "calibrate_cmd.rs"]
+mod calibrate_cmd;
 #[path = "cad_cmd.rs"]
 mod cad_cmd;
 #[path = "connect.rs"]
@@ -45,6 +47,8 @@ pub enum HostCommands {
     /// The external battery's runtime budget.
     #[command(subcommand)]
     Battery(battery_cmd::BatteryCommand),
+    /// Measure the head camera's pose in Pepper's Head frame (AprilTag, hand-eye) and check the mount.
+    Calibrate(calibrate_cmd::CalibrateArgs),
     /// Flash the Jetson: list drives, write an SD-card image, flash the L4T BSP in recovery mode.
     #[command(subcommand)]
     Flash(flash_cmd::FlashCommand),
@@ -65,6 +69,7 @@ pub fn run(cmd: HostCommands, settings: &Settings, out: &Output) -> Result<()> {
         HostCommands::Bom(args) => bom_cmd::run(args, out),
         HostCommands::Cad(cmd) => cad_cmd::run(cmd, out),
         HostCommands::Battery(cmd) => battery_cmd::run(cmd, settings, out),
+        HostCommands::Calibrate(args) => calibrate_cmd::run(args, out),
         HostCommands::Flash(cmd) => flash_cmd::run(cmd, settings, out),
         HostCommands::Facts(args) => facts_cmd::run(args, settings, out),
         HostCommands::Provision(args) => provision_cmd::run(args, settings, out),

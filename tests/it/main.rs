@@ -9,6 +9,7 @@ mod bag_perceive;
 mod battery;
 mod bom;
 mod cad;
+mod calibrate;
 mod catkin;
 mod common;
 mod deploy;
