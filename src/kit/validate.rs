@@ -1,6 +1,7 @@
 //! Values that parse but cannot be right: non-positive sizes, fractions outside (0, 1],
-//! voltages out of order, an unknown configured power mode, a box (sized from the battery
-//! and the board) that does not fit the printer's bed. Every problem names its key path.
+//! voltages out of order, an unknown configured power mode. Every problem names its key path.
+//! The kit is data: whether the parts derived from it fit the printer's bed is the CAD's
+//! question (`cad check`'s `parts_fit_the_bed`), so nothing here needs `cad`'s layout.
 
 use super::Kit;
 
@@ -184,8 +185,8 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
         ("upright_thickness_mm", m.upright_thickness_mm),
         ("tab_length_mm", m.tab_length_mm),
         ("width_mm", m.width_mm),
-        ("head_screw_diameter_mm", m.head_screw_diameter_mm),
-        ("head_screw_spacing_mm", m.head_screw_spacing_mm),
+        ("saddle_radius_mm", m.saddle_radius_mm),
+        ("saddle_min_thickness_mm", m.saddle_min_thickness_mm),
         ("m3_clearance_mm", m.m3_clearance_mm),
         ("m3_counterbore_diameter_mm", m.m3_counterbore_diameter_mm),
         ("tripod_clearance_mm", m.tripod_clearance_mm),
@@ -200,6 +201,14 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
         p.positive(&format!("mount.{k}"), v);
     }
     p.non_negative("mount.m3_counterbore_depth_mm", m.m3_counterbore_depth_mm);
+    p.non_negative("mount.pad_thickness_mm", m.pad_thickness_mm);
+    p.check((0.0..=30.0).contains(&m.tilt_deg), || {
+        format!("mount.tilt_deg = {}: expected 0-30 degrees down (the camera must still see faces)", m.tilt_deg)
+    });
+    p.positive("head.crown_radius_mm", kit.head.crown_radius_mm);
+    p.check(kit.head.crown_top_m.iter().all(|v| v.is_finite()), || "head.crown_top_m: not finite".to_string());
+    p.positive("calibration.tolerance_mm", kit.calibration.tolerance_mm);
+    p.positive("calibration.tolerance_deg", kit.calibration.tolerance_deg);
     p.non_negative("mount.tripod_counterbore_depth_mm", m.tripod_counterbore_depth_mm);
 
     let x = &kit.box_;
@@ -244,18 +253,5 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
         p.check(!part.category.trim().is_empty(), || format!("parts[{i}].category: empty"));
     }
 
-    // Only when the sizes themselves are sane: the box that holds them must fit the bed.
-    if p.0.is_empty() {
-        let outer = crate::cad::layout::BoxLayout::new(kit).outer;
-        for (i, axis) in ["x", "y", "z"].iter().enumerate() {
-            p.check(outer[i] <= pr.bed_mm[i], || {
-                let culprit = if i == 1 { "battery.size_mm" } else { "battery.size_mm / jetson.size_mm" };
-                format!(
-                    "{culprit}: the box they need is {:.1} mm in {axis}, more than the printer's bed (printer.bed_mm[{i}] = {})",
-                    outer[i], pr.bed_mm[i]
-                )
-            });
-        }
-    }
     p.0
 }
