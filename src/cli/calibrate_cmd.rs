@@ -8,6 +8,7 @@ use clap::Args;
 use image::{ImageBuffer, Luma};
 
 use super::Output;
+use super::kit_cmd::KitArgs;
 use super::output::write_text_atomic;
 use crate::calibrate::detect::TagDetector;
 use crate::calibrate::observability;
@@ -42,15 +43,18 @@ pub struct CalibrateArgs {
     /// The edge of the tag's black square, metres (measure the print).
     #[arg(long, value_name = "M")]
     pub tag_size: Option<f64>,
-    /// The nominal Head -> camera_link pose (extrinsics YAML, parent: Head).
+    #[command(flatten)]
+    pub kit: KitArgs,
+    /// The nominal Head -> camera_link pose (extrinsics YAML, parent: Head) [default: the kit's
+    /// CAD mount, `cad pose --frame Head`].
     #[arg(long, value_name = "FILE")]
     pub nominal: Option<PathBuf>,
-    /// Translation tolerance against the nominal, millimetres.
-    #[arg(long, default_value_t = 5.0, value_name = "MM")]
-    pub tolerance_mm: f64,
-    /// Rotation tolerance against the nominal, degrees.
-    #[arg(long, default_value_t = 1.0, value_name = "DEG")]
-    pub tolerance_deg: f64,
+    /// Translation tolerance against the nominal, millimetres [default: the kit's calibration.tolerance_mm].
+    #[arg(long, value_name = "MM")]
+    pub tolerance_mm: Option<f64>,
+    /// Rotation tolerance against the nominal, degrees [default: the kit's calibration.tolerance_deg].
+    #[arg(long, value_name = "DEG")]
+    pub tolerance_deg: Option<f64>,
     /// Single-view mode: the tag's known pose in base_link (YAML, parent: base_link, child: tag);
     /// the head need not move.
     #[arg(long, value_name = "FILE")]
@@ -101,15 +105,18 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
     if !(tag_size > 0.0 && tag_size < 2.0) {
         return Err(Error::usage(format!("--tag-size {tag_size} is not a tag's size in metres (0 < size < 2)")));
     }
-    if !(args.tolerance_mm > 0.0 && args.tolerance_deg > 0.0) {
-        return Err(Error::usage("--tolerance-mm and --tolerance-deg must be positive"));
+    let (kit, _) = args.kit.load()?;
+    let tolerance_mm = args.tolerance_mm.unwrap_or(kit.calibration.tolerance_mm);
+    let tolerance_deg = args.tolerance_deg.unwrap_or(kit.calibration.tolerance_deg);
+    if !(tolerance_mm > 0.0 && tolerance_deg > 0.0) {
+        return Err(Error::usage(format!(
+            "the tolerances must be positive (got {tolerance_mm} mm, {tolerance_deg} deg)"
+        ))
+        .with_hint("set --tolerance-mm/--tolerance-deg or the kit's [calibration] tolerance_mm, tolerance_deg"));
     }
     let nominal = match &args.nominal {
         Some(p) => views::read_pose_file(p, "Head", "camera_link")?,
-        None => {
-            return Err(Error::usage("calibrate needs the nominal pose: --nominal FILE")
-                .with_hint("write the mount's CAD pose of camera_link in Head as extrinsics YAML with parent: Head"));
-        }
+        None => crate::cad::camera_in_head(&kit),
     };
     let fixed_tag = match &args.tag_in_base {
         Some(p) => Some(views::read_pose_file(p, "base_link", "tag")?),
@@ -117,7 +124,7 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
     };
     let opts = Options {
         tag_size_m: tag_size,
-        tolerances: Tolerances { mm: args.tolerance_mm, deg: args.tolerance_deg },
+        tolerances: Tolerances { mm: tolerance_mm, deg: tolerance_deg },
         min_tilt_deg: args.min_tilt_deg,
         fixed_tag,
         nominal,
@@ -187,7 +194,9 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
             &dir,
             format!("no {} tag found in any of the {} images", args.tag_family, folder.views.len()),
         )
-        .with_hint("check --tag-family, that the tag is in view, lit evenly and sharp, and printed with its white border"));
+        .with_hint(
+            "check --tag-family, that the tag is in view, lit evenly and sharp, and printed with its white border",
+        ));
     }
     let reasons = summarise_rejections(&rejected);
     let report = solve::solve(&used, (intr.fx as f64, intr.fy as f64), &opts).map_err(|d| {
@@ -197,7 +206,8 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
         }
         let hint = match d {
             observability::Degenerate::TooFewViews { .. } if !rejected.is_empty() => {
-                "fix what rejected the views (above), or take more views; `calibrate --plan` prints a pose set".to_string()
+                "fix what rejected the views (above), or take more views; `calibrate --plan` prints a pose set"
+                    .to_string()
             }
             _ => observability::HINT.to_string(),
         };
@@ -288,7 +298,9 @@ fn summarise_rejections(rejected: &[(String, String)]) -> String {
 fn print_report(r: &Report, rejected: &[(String, String)], tag_id: Option<usize>, files: &[PathBuf], out: &Output) {
     let mut json = serde_json::to_value(r).expect("report serialises");
     json["tag_id"] = serde_json::json!(tag_id);
-    json["rejected"] = serde_json::json!(rejected.iter().map(|(n, w)| serde_json::json!({"view": n, "reason": w})).collect::<Vec<_>>());
+    json["rejected"] = serde_json::json!(
+        rejected.iter().map(|(n, w)| serde_json::json!({"view": n, "reason": w})).collect::<Vec<_>>()
+    );
     json["files"] = serde_json::json!(files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>());
     json["static_transform_publisher"] = serde_json::json!(output::static_transform_publisher(&r.x));
     out.record(&json);
@@ -330,7 +342,11 @@ fn print_report(r: &Report, rejected: &[(String, String)], tag_id: Option<usize>
             "closed forms: Park-Martin and Tsai-Lenz differ by {:.2} mm / {:.3} deg{}\n",
             c.difference_mm,
             c.difference_deg,
-            if c.disagree { "  WARNING: they disagree; check the views (flipped tag poses, unsettled head)" } else { "" }
+            if c.disagree {
+                "  WARNING: they disagree; check the views (flipped tag poses, unsettled head)"
+            } else {
+                ""
+            }
         ));
     }
     match &r.depth {

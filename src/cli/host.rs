@@ -13,10 +13,10 @@ use super::{ModelArgs, Output, images, output, parse_size};
 mod battery_cmd;
 #[path = "bom_cmd.rs"]
 mod bom_cmd;
-#[path = "calibrate_cmd.rs"]
-mod calibrate_cmd;
 #[path = "cad_cmd.rs"]
 mod cad_cmd;
+#[path = "calibrate_cmd.rs"]
+mod calibrate_cmd;
 #[path = "connect.rs"]
 pub(super) mod connect;
 #[path = "deploy_cmd.rs"]

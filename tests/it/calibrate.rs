@@ -123,7 +123,11 @@ impl Scene {
         let (c, r) = ((qx / cell + 5.0).floor(), (qy / cell + 5.0).floor());
         match &self.bitmap {
             Some(b) if (0.0..10.0).contains(&c) && (0.0..10.0).contains(&r) => {
-                if b[r as usize][c as usize] > 127 { 220.0 } else { 30.0 }
+                if b[r as usize][c as usize] > 127 {
+                    220.0
+                } else {
+                    30.0
+                }
             }
             _ => 220.0,
         }
@@ -145,7 +149,10 @@ impl Scene {
         }
         for y in 0..h {
             for x in 0..w {
-                let inside = (x as f64) > bb.0 - 2.0 && (x as f64) < bb.2 + 2.0 && (y as f64) > bb.1 - 2.0 && (y as f64) < bb.3 + 2.0;
+                let inside = (x as f64) > bb.0 - 2.0
+                    && (x as f64) < bb.2 + 2.0
+                    && (y as f64) > bb.1 - 2.0
+                    && (y as f64) < bb.3 + 2.0;
                 if !inside {
                     img[y * w + x] = 100.0 + 20.0 * (x as f64 * 0.01).sin();
                     continue;
@@ -356,9 +363,40 @@ fn calibrate_recovers_a_mount_off_the_nominal_by_print_tolerance() {
     let t = v["translation"].as_sequence().unwrap();
     assert!((t[0].as_f64().unwrap() - truth.translation.x).abs() < 1e-3, "{yaml}");
     let urdf = std::fs::read_to_string(dir.path().join("out/head_to_camera.urdf.xacro")).unwrap();
-    assert!(urdf.contains("<joint name=\"head_to_camera\" type=\"fixed\">") && urdf.contains("<parent link=\"Head\"/>"));
+    assert!(
+        urdf.contains("<joint name=\"head_to_camera\" type=\"fixed\">") && urdf.contains("<parent link=\"Head\"/>")
+    );
     let tf = std::fs::read_to_string(dir.path().join("out/static_transform_publisher.txt")).unwrap();
-    assert!(tf.starts_with("rosrun tf2_ros static_transform_publisher ") && tf.trim_end().ends_with("Head camera_link"));
+    assert!(
+        tf.starts_with("rosrun tf2_ros static_transform_publisher ") && tf.trim_end().ends_with("Head camera_link")
+    );
+
+    // Without --nominal, the nominal is the kit's CAD mount (`cad::camera_in_head`), and the
+    // tolerances the kit's; the estimate does not depend on it.
+    let views = dir.path().join("views");
+    let out = dir.path().join("out2");
+    let o = common::run_in(
+        dir.path(),
+        &[
+            "calibrate",
+            "--views",
+            views.to_str().unwrap(),
+            "--tag-size",
+            "0.16",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ],
+    );
+    assert_eq!(common::code(&o), 0, "{}", common::stderr(&o));
+    let r2 = &common::json_lines(&o)[0];
+    let (kit, _) = pepper_kit::kit::Kit::load(None).unwrap();
+    let cad = pepper_kit::cad::camera_in_head(&kit);
+    let (dmm, ddeg) = err(&pose_of(&r2["nominal"]), &cad);
+    assert!(dmm < 1e-6 && ddeg < 1e-6, "{r2}");
+    assert_eq!(r2["verdict"]["tolerance_mm"].as_f64().unwrap(), kit.calibration.tolerance_mm);
+    let (emm, edeg) = err(&pose_of(&r2["estimate"]), &est);
+    assert!(emm < 1e-3 && edeg < 1e-4, "the nominal is a start, not a prior that pulls: {emm} mm {edeg} deg");
 }
 
 #[test]
