@@ -136,22 +136,23 @@ pub fn predicted(jtj: &DMatrix<f64>) -> Predicted {
 pub fn check_predicted(p: &Predicted, tolerance_mm: f64, tolerance_deg: f64) -> Result<(), Degenerate> {
     let axes = ["x", "y", "z"];
     let (lim_mm, lim_deg) = (tolerance_mm / 3.0, tolerance_deg / 3.0);
-    for k in 0..3 {
+    for (k, axis) in axes.iter().enumerate() {
         let s = p.translation_mm[k];
-        if !(s <= lim_mm) {
+        // NaN counts as unobservable.
+        if s.is_nan() || s > lim_mm {
             return Err(Degenerate::Unobservable {
-                what: format!("the camera's position along Head {}", axes[k]),
+                what: format!("the camera's position along Head {axis}"),
                 sigma: s,
                 limit: lim_mm,
                 unit: "mm",
             });
         }
     }
-    for k in 0..3 {
+    for (k, axis) in axes.iter().enumerate() {
         let s = p.rotation_deg[k];
-        if !(s <= lim_deg) {
+        if s.is_nan() || s > lim_deg {
             return Err(Degenerate::Unobservable {
-                what: format!("the camera's rotation about Head {}", axes[k]),
+                what: format!("the camera's rotation about Head {axis}"),
                 sigma: s,
                 limit: lim_deg,
                 unit: "deg",

@@ -144,7 +144,7 @@ impl Problem<'_> {
 pub fn covariance_of(jtj: &DMatrix<f64>, sigma2: f64) -> Option<DMatrix<f64>> {
     let eig = jtj.clone().symmetric_eigen();
     let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
-    if !(max > 0.0) || eig.eigenvalues.iter().any(|&e| e <= max * 1e-14) {
+    if max.is_nan() || max <= 0.0 || eig.eigenvalues.iter().any(|&e| e <= max * 1e-14) {
         return None;
     }
     let inv =

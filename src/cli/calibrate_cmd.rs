@@ -223,9 +223,9 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
                 d.ratio, d.error_mm, d.implied_tag_size_m
             ),
         )
-        .with_hint(format!(
-            "measure the black square of the printed tag and pass it as --tag-size; if the size is right, the depth stream's scale is off (expected millimetres)"
-        )));
+        .with_hint(
+            "measure the black square of the printed tag and pass it as --tag-size; if the size is right, the depth stream's scale is off (expected millimetres)",
+        ));
     }
 
     // Outputs.
