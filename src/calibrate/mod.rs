@@ -21,6 +21,7 @@
 //! - [`depth_check`]: the tag's distance from the pose against the depth image's plane;
 //! - [`solve`]: the whole pipeline on a set of views.
 
+pub mod bag_views;
 pub mod depth_check;
 pub mod detect;
 pub mod handeye;

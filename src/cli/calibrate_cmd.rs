@@ -1,6 +1,7 @@
 //! `pepper-kit calibrate`: the head camera's pose in Pepper's `Head` frame from a static
 //! AprilTag seen while the head moves (see docs/calibration.md and [`crate::calibrate`]).
-//! Offline from a views folder (`--views DIR`); `--plan` prints the head poses to take.
+//! Offline from a views folder (`--views DIR`) or a bag (`--bag FILE`); `--plan` prints the
+//! head poses to take.
 
 use std::path::{Path, PathBuf};
 
@@ -15,7 +16,7 @@ use crate::calibrate::observability;
 use crate::calibrate::solve::{self, Measured, Options, Report};
 use crate::calibrate::verdict::Tolerances;
 use crate::calibrate::views::{self, Settling, ViewsFolder};
-use crate::calibrate::{depth_check, output};
+use crate::calibrate::{bag_views, depth_check, output};
 use crate::error::{Error, Result};
 use crate::perception::camera::Intrinsics;
 
@@ -25,9 +26,24 @@ pub struct CalibrateArgs {
     /// stamps.txt and joints.csv (see docs/calibration.md).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["bag", "ros"])]
     pub views: Option<PathBuf>,
-    /// A recorded ROS1 bag (colour, camera_info, /joint_states). Not implemented yet.
+    /// A recorded ROS1 bag: colour, its camera_info, /joint_states, optionally aligned depth.
     #[arg(long, value_name = "FILE", conflicts_with = "ros")]
     pub bag: Option<PathBuf>,
+    /// The bag's colour topic.
+    #[arg(long, default_value = "/camera/color/image_raw", value_name = "TOPIC")]
+    pub color_topic: String,
+    /// The bag's colour camera_info topic.
+    #[arg(long, default_value = "/camera/color/camera_info", value_name = "TOPIC")]
+    pub info_topic: String,
+    /// The bag's aligned depth topic (16UC1, mm; optional in the bag).
+    #[arg(long, default_value = "/camera/aligned_depth_to_color/image_raw", value_name = "TOPIC")]
+    pub depth_topic: String,
+    /// The bag's joint states topic.
+    #[arg(long, default_value = "/joint_states", value_name = "TOPIC")]
+    pub joints_topic: String,
+    /// From a bag, keep at most one settled frame per this many seconds.
+    #[arg(long, default_value_t = 0.5, value_name = "S")]
+    pub min_interval: f64,
     /// Live over ROS, driving the head. Not implemented yet.
     #[arg(long)]
     pub ros: bool,
@@ -90,14 +106,10 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
         return Err(Error::usage("calibrate --ros (live) is not implemented yet")
             .with_hint("record the views (colour, camera_info, /joint_states) and run calibrate --views DIR"));
     }
-    if args.bag.is_some() {
-        return Err(Error::usage("calibrate --bag is not implemented yet")
-            .with_hint("export the bag to a views folder (color/, camera_info.yaml, stamps.txt, joints.csv) and run calibrate --views DIR"));
-    }
-    let Some(dir) = args.views.clone() else {
-        return Err(Error::usage("calibrate needs --views DIR (or --plan)")
+    if args.views.is_none() && args.bag.is_none() {
+        return Err(Error::usage("calibrate needs --views DIR or --bag FILE (or --plan)")
             .with_hint("see docs/calibration.md for the views folder"));
-    };
+    }
     let Some(tag_size) = args.tag_size else {
         return Err(Error::usage("calibrate needs --tag-size M, the edge of the tag's black square in metres")
             .with_hint("measure the printed tag with a ruler; a wrong size scales every distance"));
@@ -130,33 +142,81 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
         nominal,
     };
     let settling = Settling { window_s: args.settle_window, max_spread_rad: args.settle_deg.to_radians() };
-    let folder = ViewsFolder::open(&dir)?;
-    let intr = Intrinsics::load(&folder.camera_info)?;
+    let mut rejected: Vec<(String, String)> = Vec::new();
+    let input = match (&args.views, &args.bag) {
+        (Some(dir), _) => {
+            let folder = ViewsFolder::open(dir)?;
+            let intr = Intrinsics::load(&folder.camera_info)?;
+            let views = folder
+                .views
+                .iter()
+                .map(|v| InView {
+                    name: v.name.clone(),
+                    stamp: v.stamp,
+                    color: Img::File(v.color.clone()),
+                    depth: v.depth.clone().map(Depth::File),
+                })
+                .collect();
+            Input { label: dir.clone(), intr, joints: folder.joints, views }
+        }
+        (None, Some(bag)) => {
+            let topics = bag_views::BagTopics {
+                color: args.color_topic.clone(),
+                camera_info: args.info_topic.clone(),
+                depth: args.depth_topic.clone(),
+                joints: args.joints_topic.clone(),
+            };
+            let b = bag_views::read(bag, &topics, settling, args.min_interval)?;
+            if b.unsettled > 0 {
+                rejected.push((
+                    format!("{} colour frames", b.unsettled),
+                    "the head was moving (or no joint samples around them)".to_string(),
+                ));
+            }
+            let views = b
+                .frames
+                .into_iter()
+                .map(|f| InView {
+                    name: f.name,
+                    stamp: f.stamp,
+                    color: Img::Mem(f.gray),
+                    depth: f.depth.map(Depth::Mem),
+                })
+                .collect();
+            Input { label: bag.clone(), intr: b.intrinsics, joints: b.joints, views }
+        }
+        (None, None) => unreachable!("checked above"),
+    };
+    let (dir, intr) = (input.label.clone(), input.intr);
     let mut detector = TagDetector::new(&args.tag_family).map_err(|e| {
         Error::usage(e).with_hint(format!("--tag-family is one of {}", crate::calibrate::detect::FAMILIES.join(", ")))
     })?;
 
     let mut tag_id = args.tag_id;
     let mut used: Vec<Measured> = Vec::new();
-    let mut rejected: Vec<(String, String)> = Vec::new();
     let mut seen_any_tag = false;
     let mut seen_ids = std::collections::BTreeSet::new();
-    for v in &folder.views {
-        let joints = match views::settle(&folder.joints, v.stamp, settling) {
+    let n_views = input.views.len();
+    for v in input.views {
+        let joints = match views::settle(&input.joints, v.stamp, settling) {
             Ok(j) => j,
             Err(why) => {
                 rejected.push((v.name.clone(), why));
                 continue;
             }
         };
-        let img = image::open(&v.color)
-            .map_err(|e| Error::input(&v.color, format!("cannot read the image: {e}")))?
-            .to_luma8();
+        let (img, img_path) = match v.color {
+            Img::File(p) => {
+                (image::open(&p).map_err(|e| Error::input(&p, format!("cannot read the image: {e}")))?.to_luma8(), p)
+            }
+            Img::Mem(g) => (g, dir.clone()),
+        };
         if img.dimensions() != (intr.width, intr.height) {
             return Err(Error::input(
-                &v.color,
+                &img_path,
                 format!(
-                    "the image is {}x{} but camera_info.yaml says {}x{}",
+                    "image {}: {}x{} but camera_info says {}x{}",
+                    v.name,
                     img.width(),
                     img.height(),
                     intr.width,
@@ -183,26 +243,26 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
                 continue;
             }
         };
-        if let Some(dp) = &v.depth {
-            let depth = read_depth(dp)?;
+        if let Some(d) = v.depth {
+            let depth = match d {
+                Depth::File(p) => read_depth(&p)?,
+                Depth::Mem(d) => d,
+            };
             m.depth_points = Some(depth_check::points_in_quad(&depth, &intr, &m.corners_px, 0.8, 0.001));
         }
         used.push(m);
     }
     if !seen_any_tag {
-        return Err(Error::input(
-            &dir,
-            format!("no {} tag found in any of the {} images", args.tag_family, folder.views.len()),
-        )
-        .with_hint(
-            "check --tag-family, that the tag is in view, lit evenly and sharp, and printed with its white border",
-        ));
+        return Err(Error::input(&dir, format!("no {} tag found in any of the {} images", args.tag_family, n_views))
+            .with_hint(
+                "check --tag-family, that the tag is in view, lit evenly and sharp, and printed with its white border",
+            ));
     }
     let reasons = summarise_rejections(&rejected);
     let report = solve::solve(&used, (intr.fx as f64, intr.fy as f64), &opts).map_err(|d| {
         let mut msg = d.to_string();
         if !rejected.is_empty() {
-            msg.push_str(&format!(" ({} of {} views rejected: {reasons})", rejected.len(), folder.views.len()));
+            msg.push_str(&format!(" ({} of {n_views} views rejected: {reasons})", rejected.len()));
         }
         let hint = match d {
             observability::Degenerate::TooFewViews { .. } if !rejected.is_empty() => {
@@ -263,6 +323,31 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
         return Err(Error::CheckFailed(format!("the camera mount is out of tolerance: {}", v.findings.join("; "))));
     }
     Ok(())
+}
+
+enum Img {
+    File(PathBuf),
+    Mem(image::GrayImage),
+}
+
+enum Depth {
+    File(PathBuf),
+    Mem(ImageBuffer<Luma<u16>, Vec<u16>>),
+}
+
+struct InView {
+    name: String,
+    stamp: f64,
+    color: Img,
+    depth: Option<Depth>,
+}
+
+/// The views of a folder or a bag, before detection.
+struct Input {
+    label: PathBuf,
+    intr: Intrinsics,
+    joints: Vec<views::JointSample>,
+    views: Vec<InView>,
 }
 
 fn id_text(id: Option<usize>) -> String {

@@ -508,3 +508,131 @@ fn no_tag_and_a_wrong_tag_size_are_refused() {
     let implied: f64 = e.split("would have to be ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
     assert!((implied - TAG_SIZE).abs() < 0.003, "{implied}: {e}");
 }
+
+/// `--bag`: the same rendered views as a bag of realsense2_camera's topics and naoqi_driver's
+/// /joint_states (written with the project's bag writer), each image published 3 times at
+/// 30 Hz, plus frames taken while the head moves.
+#[test]
+fn calibrate_reads_a_bag() {
+    use pepper_kit::ros::msgs::{sensor_msgs, std_msgs};
+    use pepper_kit::ros::replay::encode;
+    use roslibrust::RosMessageType;
+    use roslibrust::codegen::integral_types::Time;
+
+    let dir = tempfile::tempdir().unwrap();
+    let truth = printed_mount();
+    let scene = Scene::new(truth);
+    let mut rng = StdRng::seed_from_u64(7);
+    let path = dir.path().join("views.bag");
+    let mut bag = pepper_kit::bag::BagWriter::create(&path).unwrap();
+    let d = |m: &roslibrust::MessageDescriptor| (m.ros_type_name, m.md5sum, m.definition);
+    let conn = |bag: &mut pepper_kit::bag::BagWriter, topic: &str, m: (&str, &str, &str)| {
+        bag.add_connection(topic, m.0, m.1, m.2)
+    };
+    let colour = conn(&mut bag, "/camera/color/image_raw", d(&sensor_msgs::Image::DESCRIPTION));
+    let info = conn(&mut bag, "/camera/color/camera_info", d(&sensor_msgs::CameraInfo::DESCRIPTION));
+    let depth_c = conn(&mut bag, "/camera/aligned_depth_to_color/image_raw", d(&sensor_msgs::Image::DESCRIPTION));
+    let joints_c = conn(&mut bag, "/joint_states", d(&sensor_msgs::JointState::DESCRIPTION));
+    let header = |stamp: f64| std_msgs::Header {
+        seq: 0,
+        stamp: Time { secs: stamp.floor() as i32, nsecs: ((stamp - stamp.floor()) * 1e9) as i32 },
+        frame_id: "camera_color_optical_frame".into(),
+    };
+    let bt = |stamp: f64| pepper_kit::bag::Time::new(stamp.floor() as u32, ((stamp - stamp.floor()) * 1e9) as u32);
+    let enc = Normal::new(0.0, 5e-5).unwrap();
+    let views: Vec<Pose> = grid().into_iter().step_by(2).collect();
+    // Messages in time order: per view, the joints before, the images, the joints after.
+    for (k, p) in views.iter().enumerate() {
+        let stamp = 10.0 + 2.0 * k as f64;
+        let (gray, depth) = scene.render(p.yaw, p.pitch, &mut rng);
+        let mut msgs: Vec<(f64, u32, Vec<u8>)> = Vec::new();
+        for s in 0..30 {
+            // From 1 s before the image (the head still moving in the first half second) to 1 s after.
+            let ts = stamp - 1.0 + s as f64 / 15.0 + 0.01;
+            let moving = if ts < stamp - 0.5 { (stamp - 0.5 - ts) * 20.0 } else { 0.0 };
+            let js = sensor_msgs::JointState {
+                header: header(ts),
+                name: vec!["HeadYaw".into(), "HeadPitch".into(), "HipRoll".into()],
+                position: vec![
+                    (p.yaw + moving).to_radians() + enc.sample(&mut rng),
+                    p.pitch.to_radians() + enc.sample(&mut rng),
+                    0.0,
+                ],
+                velocity: vec![],
+                effort: vec![],
+            };
+            msgs.push((ts, joints_c, encode(&js).unwrap()));
+        }
+        let rgb = image::DynamicImage::ImageLuma8(gray).to_rgb8();
+        // A frame while the head still moves, then the settled one 3 times at 30 Hz.
+        for ts in [stamp - 0.7, stamp, stamp + 0.033, stamp + 0.066] {
+            let img = sensor_msgs::Image {
+                header: header(ts),
+                height: H,
+                width: W,
+                encoding: "rgb8".into(),
+                is_bigendian: 0,
+                step: W * 3,
+                data: rgb.as_raw().clone(),
+            };
+            msgs.push((ts, colour, encode(&img).unwrap()));
+            let ci = sensor_msgs::CameraInfo {
+                header: header(ts),
+                height: H,
+                width: W,
+                distortion_model: "plumb_bob".into(),
+                D: vec![0.0; 5],
+                K: [FX, 0.0, CX, 0.0, FY, CY, 0.0, 0.0, 1.0],
+                R: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                P: [FX, 0.0, CX, 0.0, 0.0, FY, CY, 0.0, 0.0, 0.0, 1.0, 0.0],
+                ..Default::default()
+            };
+            msgs.push((ts, info, encode(&ci).unwrap()));
+            let dm = sensor_msgs::Image {
+                header: header(ts + 0.002),
+                height: H,
+                width: W,
+                encoding: "16UC1".into(),
+                is_bigendian: 0,
+                step: W * 2,
+                data: depth.as_raw().iter().flat_map(|v| v.to_le_bytes()).collect(),
+            };
+            msgs.push((ts + 0.002, depth_c, encode(&dm).unwrap()));
+        }
+        msgs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (ts, c, data) in msgs {
+            bag.write(c, bt(ts), &data).unwrap();
+        }
+    }
+    bag.finish().unwrap();
+    let nominal_file = dir.path().join("nominal.yaml");
+    write_pose(&nominal_file, "Head", "camera_link", &nominal());
+    let out = dir.path().join("out");
+    let o = common::run_in(
+        dir.path(),
+        &[
+            "calibrate",
+            "--bag",
+            path.to_str().unwrap(),
+            "--tag-size",
+            "0.16",
+            "--nominal",
+            nominal_file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ],
+    );
+    assert_eq!(common::code(&o), 0, "{}\n{}", common::stdout(&o), common::stderr(&o));
+    let r = &common::json_lines(&o)[0];
+    assert_eq!(r["views_used"], views.len(), "one view per pose: {r}");
+    let rejected = r["rejected"].as_array().unwrap();
+    assert!(
+        rejected.iter().any(|x| x["view"].as_str().unwrap().starts_with(&format!("{} colour frames", views.len()))),
+        "{r}"
+    );
+    let (mm, deg) = err(&pose_of(&r["estimate"]), &truth);
+    eprintln!("bag: {mm:.3} mm {deg:.4} deg off the truth");
+    assert!(mm < 1.0 && deg < 0.1, "{mm} mm {deg} deg: {r}");
+    assert_eq!(r["depth"]["views"], views.len(), "{r}");
+}
