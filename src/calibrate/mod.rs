@@ -33,17 +33,14 @@ pub mod tag_pose;
 pub mod verdict;
 pub mod views;
 
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// The colour optical frame (x right, y down, z forward) in `camera_link` (x forward, y left,
-/// z up): the same axes as [`crate::perception::frames::optical_to_camera_link`].
+/// z up): the runtime's axes ([`crate::perception::frames::optical_to_camera_link`]) and the
+/// D435's colour camera 15 mm left of `camera_link`, so that the calibration is of
+/// `camera_link` itself, as the CAD nominal is.
 pub fn optical_in_camera_link() -> Isometry3<f64> {
-    // Columns: the optical axes in camera_link.
-    let m = Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
-    Isometry3::from_parts(
-        Translation3::identity(),
-        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m)),
-    )
+    crate::perception::frames::color_optical_in_camera_link()
 }
 
 /// The tag's 4 corners in the tag frame, in the order AprilTag 3 reports them: the tag frame
@@ -79,8 +76,10 @@ mod tests {
     #[test]
     fn optical_axes_match_the_runtime_convention() {
         let c = optical_in_camera_link();
-        let p = c * Point3::new(0.5, 0.3, 2.0);
+        let p = c.rotation * Vector3::new(0.5, 0.3, 2.0);
         let q = crate::perception::frames::optical_to_camera_link([0.5, 0.3, 2.0]);
-        assert!((p.coords - q.cast::<f64>()).norm() < 1e-6, "{p} {q}");
+        assert!((p - q.cast::<f64>()).norm() < 1e-6, "{p} {q}");
+        // The colour camera's origin, 15 mm left (+y) of camera_link.
+        assert!((c * Point3::origin() - Point3::new(0.0, 0.015, 0.0)).norm() < 1e-12);
     }
 }

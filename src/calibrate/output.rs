@@ -67,8 +67,9 @@ mod tests {
         );
         let yaml = extrinsics_yaml(&x, &["measured".into()]);
         let f = OutputFrame::from_extrinsics_text(&yaml, Path::new("extrinsics.yaml")).unwrap();
-        assert_eq!(f.name, "Head");
-        let back = f.camera_pose.cast::<f64>();
+        // A calibration in Head: the runtime reports in base_link through the head's joints.
+        assert_eq!(f.name, "base_link");
+        let back = f.head_mount.expect("parent Head gives the mount on the head");
         assert!((back.translation.vector - x.translation.vector).norm() < 1e-6);
         assert!(back.rotation.angle_to(&x.rotation) < 1e-6);
         let urdf = urdf_joint(&x);

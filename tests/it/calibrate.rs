@@ -40,11 +40,13 @@ fn head(yaw_deg: f64, pitch_deg: f64) -> Isometry3<f64> {
     )
 }
 
-/// The optical frame in camera_link: optical x = -y_link, optical y = -z_link, optical z = x_link.
+/// The colour optical frame in camera_link: optical x = -y_link, optical y = -z_link, optical
+/// z = x_link, its origin 15 mm left of camera_link (realsense2_description's
+/// `d435_cam_depth_to_color_offset`).
 fn optical_in_link() -> Isometry3<f64> {
     let m = Matrix3::from_columns(&[-Vector3::y(), -Vector3::z(), Vector3::x()]);
     Isometry3::from_parts(
-        Translation3::identity(),
+        Translation3::new(0.0, 0.015, 0.0),
         UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m)),
     )
 }
