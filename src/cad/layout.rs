@@ -323,15 +323,9 @@ pub fn mount_in_head_mm(kit: &Kit) -> nalgebra::Isometry3<f64> {
 /// crown ([`mount_in_head_mm`]) composed with [`camera_pose`]. What `calibrate` holds a
 /// measured pose against.
 pub fn camera_in_head(kit: &Kit) -> nalgebra::Isometry3<f64> {
-    let p = camera_pose(kit);
-    let [r, pi, y] = p.rpy_rad;
-    let [tx, ty, tz] = p.translation_m.map(|v| v * 1000.0);
-    let in_mount = nalgebra::Isometry3::from_parts(
-        nalgebra::Translation3::new(tx, ty, tz),
-        nalgebra::UnitQuaternion::from_euler_angles(r, pi, y),
-    );
-    let mm = mount_in_head_mm(kit) * in_mount;
-    nalgebra::Isometry3::from_parts((mm.translation.vector / 1000.0).into(), mm.rotation)
+    let mm = mount_in_head_mm(kit);
+    let mount = nalgebra::Isometry3::from_parts((mm.translation.vector / 1000.0).into(), mm.rotation);
+    mount * camera_pose(kit).isometry()
 }
 
 /// The nominal pose of the camera's `camera_link` relative to the mount frame.
@@ -341,6 +335,17 @@ pub struct CameraPose {
     pub translation_m: [f64; 3],
     /// Rotation as roll, pitch, yaw in radians (x forward, y left, z up).
     pub rpy_rad: [f64; 3],
+}
+
+impl CameraPose {
+    /// The pose as a rigid transform (metres).
+    pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
+        let [r, p, y] = self.rpy_rad;
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::from(self.translation_m),
+            nalgebra::UnitQuaternion::from_euler_angles(r, p, y),
+        )
+    }
 }
 
 /// Where `camera_link` is, nominally, when the camera is screwed to the mount: the camera's

@@ -130,12 +130,7 @@ fn pose(args: PoseArgs, out: &Output) -> Result<()> {
     use crate::perception::frames::{color_optical_in_camera_link, depth_optical_in_camera_link};
     let kit = args.kit.load()?;
     let (parent, camera_link) = match args.frame {
-        PoseFrame::Mount => {
-            let p = cad::camera_pose(&kit);
-            let [r, pi, y] = p.rpy_rad;
-            let t = nalgebra::Translation3::from(p.translation_m);
-            ("mount", nalgebra::Isometry3::from_parts(t, nalgebra::UnitQuaternion::from_euler_angles(r, pi, y)))
-        }
+        PoseFrame::Mount => ("mount", cad::camera_pose(&kit).isometry()),
         PoseFrame::Head => ("Head", cad::camera_in_head(&kit)),
     };
     let frames = [

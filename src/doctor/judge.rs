@@ -427,6 +427,7 @@ pub fn naoqi(conf: Option<&str>, credentials: bool, tcp: Option<std::result::Res
 /// Where the calibration's extrinsics live on the Jetson (survives deploys).
 pub const EXTRINSICS_PATH: &str = "/opt/pepper-kit/calibration/extrinsics.yaml";
 
+use crate::calibrate::verdict::{self, Tolerances};
 use crate::perception::head;
 
 /// The camera's roll in `base_link` may differ from the mount's level by this much: Pepper's head
@@ -438,16 +439,14 @@ pub const ROLL_TOLERANCE_DEG: f64 = 3.0;
 pub struct Nominal {
     /// `camera_link` in `Head` (`cad pose --frame Head`).
     pub camera_in_head: nalgebra::Isometry3<f64>,
-    pub tolerance_mm: f64,
-    pub tolerance_deg: f64,
+    pub tolerances: Tolerances,
 }
 
 impl Nominal {
     pub fn of_kit(kit: &crate::kit::Kit) -> Self {
         Nominal {
             camera_in_head: crate::cad::camera_in_head(kit),
-            tolerance_mm: kit.calibration.tolerance_mm,
-            tolerance_deg: kit.calibration.tolerance_deg,
+            tolerances: Tolerances { mm: kit.calibration.tolerance_mm, deg: kit.calibration.tolerance_deg },
         }
     }
 }
@@ -480,26 +479,13 @@ pub fn calibration(text: Option<&str>, nominal: &Nominal) -> Check {
     let mut wrong = Vec::new();
     let detail = match parent {
         "Head" => {
-            let n = &nominal.camera_in_head;
-            let off_mm = (t - n.translation.vector) * 1000.0;
-            let off_deg = n.rotation.angle_to(&pose.rotation).to_degrees();
-            if off_mm.norm() > nominal.tolerance_mm {
-                wrong.push(format!(
-                    "{:.1} mm from the CAD nominal (x {:+.1}, y {:+.1}, z {:+.1} mm; tolerance {} mm)",
-                    off_mm.norm(),
-                    off_mm.x,
-                    off_mm.y,
-                    off_mm.z,
-                    nominal.tolerance_mm
-                ));
-            }
-            if off_deg > nominal.tolerance_deg {
-                wrong.push(format!(
-                    "turned {off_deg:.2} deg from the CAD nominal (tolerance {} deg)",
-                    nominal.tolerance_deg
-                ));
-            }
-            format!("{at}; {:.1} mm and {off_deg:.2} deg from the CAD nominal (`cad pose --frame Head`)", off_mm.norm())
+            // The same judgement as `calibrate --check`'s.
+            let v = verdict::judge(&pose, &nominal.camera_in_head, nominal.tolerances);
+            wrong.extend(v.findings);
+            format!(
+                "{at}; {:.1} mm and {:.2} deg from the CAD nominal (`cad pose --frame Head`)",
+                v.translation_error_norm_mm, v.rotation_error_angle_deg
+            )
         }
         "base_link" => {
             let tol = ROLL_TOLERANCE_DEG;
@@ -778,8 +764,10 @@ mod tests {
         let near = cal(&head(&format!("{}, {}, {}", n.x + 0.003, n.y, n.z), 8.5));
         assert!(near.outcome.is_pass(), "{near:?}");
         assert!(near.detail.contains("3.0 mm and 0.50 deg"), "{}", near.detail);
-        assert!(why(&cal(&head(&format!("{}, {}, {}", n.x, n.y, n.z - 0.006), 8.0))).contains("z -6.0 mm"));
-        assert!(why(&cal(&head(&format!("{}, {}, {}", n.x, n.y, n.z), 9.5))).contains("turned 1.50 deg"));
+        let low = why(&cal(&head(&format!("{}, {}, {}", n.x, n.y, n.z - 0.006), 8.0)));
+        assert!(low.contains("position off by 6.0 mm") && low.contains("Head z (up): -6.0 mm"), "{low}");
+        let tilted = why(&cal(&head(&format!("{}, {}, {}", n.x, n.y, n.z), 9.5)));
+        assert!(tilted.contains("rotation off by 1.50 deg") && tilted.contains("pitch"), "{tilted}");
     }
 
     #[test]
