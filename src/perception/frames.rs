@@ -1,12 +1,14 @@
-//! Coordinate frames. The camera's optical frame (x right, y down, z forward) becomes
-//! `camera_link` (REP-103: x forward along the optical axis, y left, z up); with an extrinsic
+//! Coordinate frames. The colour camera's optical frame (x right, y down, z forward; the depth
+//! is aligned to it) becomes `camera_link` (REP-103: x forward along the optical axis, y left,
+//! z up), whose origin is the D435's depth origin, 15 mm to the right of the colour camera as
+//! the camera sees it ([`D435_COLOR_FROM_CAMERA_LINK_M`]); with an extrinsic
 //! calibration (the pose of `camera_link` in `base_link`), points go on to `base_link`.
 //! Orientation and field of view are computed in the output frame's horizontal XY plane.
 //!
 //! Without extrinsics, `camera_link` is only level when the camera is: a head tilted 15
 //! degrees skews every yaw. With the camera's accelerometer reading (the D435i's
 //! `/camera/accel/sample`, or `frame.accel_optical` in the settings) people are reported in a
-//! level frame instead ([`OutputFrame::levelled`]): at the camera, z up against gravity, x the
+//! level frame instead ([`OutputFrame::levelled`]): at `camera_link`, z up against gravity, x the
 //! camera's forward direction along the floor.
 //!
 //! The camera mount sits on Pepper's head, so the calibration may give `camera_link` in `Head`
@@ -46,6 +48,11 @@ pub const D435_COLOR_FROM_CAMERA_LINK_M: [f64; 3] = [0.0, 0.015, 0.0];
 /// degrees then yaw -90 degrees, as the xacro's `*_optical_frame` joints.
 fn optical_rotation() -> UnitQuaternion<f64> {
     UnitQuaternion::from_euler_angles(-std::f64::consts::FRAC_PI_2, 0.0, -std::f64::consts::FRAC_PI_2)
+}
+
+/// The colour camera's centre in `camera_link`, metres.
+fn color_in_camera_link() -> Vector3<f32> {
+    Vector3::from(D435_COLOR_FROM_CAMERA_LINK_M).cast::<f32>()
 }
 
 /// The pose of `camera_color_optical_frame` in `camera_link` (nominal).
@@ -264,19 +271,20 @@ impl OutputFrame {
         })
     }
 
-    /// An optical-frame point in the output frame.
+    /// A point in the colour optical frame (where the depth aligned to colour is measured
+    /// from) in the output frame.
     pub fn from_optical(&self, p: [f32; 3]) -> Vector3<f32> {
-        (self.camera_pose * Point3::from(optical_to_camera_link(p))).coords
+        (self.camera_pose * Point3::from(optical_to_camera_link(p) + color_in_camera_link())).coords
     }
 
-    /// An output-frame point in the optical frame (for drawing).
+    /// An output-frame point in the colour optical frame (for drawing).
     pub fn to_optical(&self, p: &Vector3<f32>) -> [f32; 3] {
-        camera_link_to_optical(&(self.camera_pose.inverse() * Point3::from(*p)).coords)
+        camera_link_to_optical(&((self.camera_pose.inverse() * Point3::from(*p)).coords - color_in_camera_link()))
     }
 
-    /// Where the camera (the robot's eye) is, in the output frame.
+    /// Where the colour camera (the robot's eye, every ray's origin) is, in the output frame.
     pub fn camera_position(&self) -> Vector3<f32> {
-        self.camera_pose.translation.vector
+        (self.camera_pose * Point3::from(color_in_camera_link())).coords
     }
 }
 
@@ -310,14 +318,18 @@ mod tests {
         let t = 20f32.to_radians();
         let f = OutputFrame::levelled([0.0, -9.81 * t.cos(), 9.81 * t.sin()], "camera_level").unwrap();
         // A point 2 m along the optical axis is 2 m away, up at 20 degrees.
+        // The colour camera is 15 mm to the left (+y) of camera_link, a tilt about y keeps it there.
+        let eye = Vector3::new(0.0, 0.015, 0.0);
+        assert!((f.camera_position() - eye).norm() < 1e-6, "{}", f.camera_position());
         let p = f.from_optical([0.0, 0.0, 2.0]);
-        assert!((p - Vector3::new(2.0 * t.cos(), 0.0, 2.0 * t.sin())).norm() < 1e-5, "{p}");
+        assert!((p - eye - Vector3::new(2.0 * t.cos(), 0.0, 2.0 * t.sin())).norm() < 1e-5, "{p}");
         // The image's right stays the level frame's -y.
         let r = f.from_optical([1.0, 0.0, 0.0]);
-        assert!((r - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-5, "{r}");
-        // Level camera: the identity.
+        assert!((r - eye - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-5, "{r}");
+        // Level camera: the axis swap and the colour camera's offset.
         let level = OutputFrame::levelled([0.0, -9.8, 0.0], "x").unwrap();
-        assert!((level.from_optical([0.3, 0.2, 1.0]) - optical_to_camera_link([0.3, 0.2, 1.0])).norm() < 1e-5);
+        assert!((level.from_optical([0.3, 0.2, 1.0]) - Vector3::new(1.0, -0.3 + 0.015, -0.2)).norm() < 1e-5);
+        assert!((level.to_optical(&Vector3::new(1.0, -0.285, -0.2))[0] - 0.3).abs() < 1e-5);
         assert!(OutputFrame::levelled([0.0, 0.0, 0.0], "x").unwrap_err().contains("0.00 m/s^2"));
         assert!(OutputFrame::levelled([0.0, 0.0, 9.8], "x").unwrap_err().contains("straight up"));
     }
@@ -335,7 +347,8 @@ mod tests {
         let f = OutputFrame::from_extrinsics_file(&path).unwrap();
         assert_eq!(f.name, "base_link");
         let p = f.from_optical([0.0, 0.0, 1.0]); // 1 m along the optical axis
-        assert!((p - Vector3::new(0.1, 0.0, 0.2)).norm() < 1e-5, "{p}");
+        // The colour camera 15 mm to camera_link's left, which pitching keeps along base_link's y.
+        assert!((p - Vector3::new(0.1, 0.015, 0.2)).norm() < 1e-5, "{p}");
         let back = f.to_optical(&p);
         assert!((back[2] - 1.0).abs() < 1e-5);
         std::fs::write(&path, "child: head\ntranslation: [0, 0, 0]\n").unwrap();
@@ -357,13 +370,15 @@ mod tests {
         let f = OutputFrame::from_extrinsics_file(&path).unwrap();
         assert_eq!(f.name, "base_link");
         assert!(f.is_on_head() && !f.is_camera_link());
-        // At zero joints: the pivot is (-0.038, 0, 0.1699) in base_link.
+        // At zero joints: the pivot is (-0.038, 0, 0.1699) in base_link, the colour camera
+        // 15 mm to camera_link's left.
         let c = f.camera_position();
-        assert!((c - Vector3::new(0.062, 0.0, 0.3699)).norm() < 1e-5, "{c}");
-        // Head turned 90 degrees left: the camera is 10 cm to the left of the pivot and looks along +y.
+        assert!((c - Vector3::new(0.062, 0.015, 0.3699)).norm() < 1e-5, "{c}");
+        // Head turned 90 degrees left: the camera is 10 cm to the left of the pivot and looks
+        // along +y, so its left is -x.
         let left = f.with_head(HeadJoints { yaw: std::f64::consts::FRAC_PI_2, pitch: 0.0 });
         let c = left.camera_position();
-        assert!((c - Vector3::new(-0.038, 0.1, 0.3699)).norm() < 1e-5, "{c}");
+        assert!((c - Vector3::new(-0.038 - 0.015, 0.1, 0.3699)).norm() < 1e-5, "{c}");
         let ahead = left.from_optical([0.0, 0.0, 1.0]) - c;
         let down = 10f32.to_radians();
         assert!((ahead - Vector3::new(0.0, down.cos(), -down.sin())).norm() < 1e-5, "{ahead}");

@@ -250,9 +250,11 @@ mod tests {
         kps[3] = [32.5, 24.5, 0.3]; // low score
         let person = Person2D { bbox: [0.0, 0.0, 64.0, 48.0], score: 0.9, keypoints: kps };
         let p = lift(&person, &depth, &intr, &OutputFrame::default(), &LiftParams::default());
-        assert_eq!(p.keypoints[0], Some(Vector3::new(2.0, 0.0, 0.0)));
+        // In camera_link, whose origin is 15 mm to the colour camera's right.
+        let k0 = p.keypoints[0].unwrap();
+        assert!((k0 - Vector3::new(2.0, 0.015, 0.0)).norm() < 1e-6, "{k0}");
         let k1 = p.keypoints[1].unwrap();
-        assert!((k1.x - 1.5).abs() < 1e-6 && (k1.y + 8.0 / 50.0 * 1.5).abs() < 1e-6, "{k1}");
+        assert!((k1.x - 1.5).abs() < 1e-6 && (k1.y - 0.015 + 8.0 / 50.0 * 1.5).abs() < 1e-6, "{k1}");
         assert_eq!(p.keypoints[2], None);
         assert_eq!(p.keypoints[3], None);
         assert_eq!(p.keypoints[4], None);

@@ -93,6 +93,14 @@ pub fn camera_in_base(yaw: f64, pitch: f64) -> (Vector3<f64>, f64, f64) {
     (c, yaw.to_degrees(), pitch.to_degrees() + MOUNT_DOWN_DEG)
 }
 
+/// The colour camera (the image's and the aligned depth's origin) in base_link at these joint
+/// angles: 15 mm to camera_link's left, which the pitches keep and the yaw turns.
+pub fn color_camera_in_base(yaw: f64, pitch: f64) -> Vector3<f64> {
+    let (c, _, _) = camera_in_base(yaw, pitch);
+    let left = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw) * Vector3::y();
+    c + left * crate::common::COLOR_LEFT_OF_CAMERA_LINK_M
+}
+
 /// One simulated frame of the sweep: the stamp, detections, depth and the person's pelvis in base_link.
 pub struct HeadFrame {
     pub stamp: f64,
@@ -109,7 +117,8 @@ pub fn simulate(sweep: Sweep, seed: u64) -> Vec<HeadFrame> {
         .map(|i| {
             let t = i as f64 / FPS;
             let (yaw, pitch) = sweep.at(t);
-            let (c, yaw_deg, down_deg) = camera_in_base(yaw, pitch);
+            let (_, yaw_deg, down_deg) = camera_in_base(yaw, pitch);
+            let c = color_camera_in_base(yaw, pitch);
             sim.yaw_deg = yaw_deg as f32;
             sim.pitch_deg = -down_deg as f32; // the simulator's pitch is positive looking up
             sim.height_m = (c.z + BASE_HEIGHT_M) as f32;
@@ -231,7 +240,7 @@ fn check_still(label: &str, lines: &[Value], truth: &[HeadFrame], sweep: Sweep) 
             pitch.to_degrees()
         );
         // Distances and the field of view use this frame's camera position.
-        let (c, _, _) = camera_in_base(yaw, pitch);
+        let c = color_camera_in_base(yaw, pitch);
         let person = &frame["people"][0];
         let d = person["distance_m"].as_f64().unwrap();
         assert!((d - (p - c).xy().norm()).abs() < 0.002, "{label}: distance {d} from a camera not at {c:?}");

@@ -391,7 +391,9 @@ fn rostopic_reads_the_runtime_topics() {
     let scene = scene_dir(Plane { yaw_deg: 0.0, distance_m: 2.5 });
     let master = Master::start();
     let mut node = master.pepper_kit_run(&["-v"]);
-    let publisher = master.python("pub_frames.py", &[scene.path().to_str().unwrap(), "--rate", "5", "--count", "50"]);
+    // 30 s of frames: each rostopic below starts a Python process, which takes seconds on a
+    // loaded machine, and the last one must still find a person being published.
+    let publisher = master.python("pub_frames.py", &[scene.path().to_str().unwrap(), "--rate", "5", "--count", "150"]);
     let rostopic = |args: &[&str]| {
         let out =
             master.env(&mut Command::new("timeout")).args(["20", "/usr/bin/rostopic"]).args(args).output().unwrap();

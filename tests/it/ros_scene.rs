@@ -36,10 +36,11 @@ impl Plane {
         (self.distance_m - n.dot(origin)) / n.dot(dir)
     }
 
-    /// Signed distance of a camera_link point from the plane (camera_link: x forward, y left, z up).
+    /// Signed distance of a camera_link point from the plane (camera_link: x forward, y left, z
+    /// up, its origin to the right of the colour camera's).
     pub fn distance_from(&self, p_camera_link: [f64; 3]) -> f64 {
         let [x, y, z] = p_camera_link;
-        let optical = Vector3::new(-y, -z, x);
+        let optical = Vector3::new(-(y - crate::common::COLOR_LEFT_OF_CAMERA_LINK_M), -z, x);
         self.normal().dot(&optical) - self.distance_m
     }
 
@@ -173,6 +174,7 @@ fn the_scene_truth_is_consistent() {
     // The plane turned 30 degrees: a person on it faces 30 degrees away from straight at us.
     let p = Plane { yaw_deg: 30.0, distance_m: 2.5 };
     assert!(angle_diff_deg(p.facing_yaw_deg(), 180.0) > 29.99 && angle_diff_deg(p.facing_yaw_deg(), 180.0) < 30.01);
-    // The point 2.5 m straight ahead is on the plane.
-    assert!(p.distance_from([2.5 / 30f64.to_radians().cos(), 0.0, 0.0]).abs() < 1e-12);
+    // The point 2.5 m straight ahead of the colour camera is on the plane.
+    let ahead = [2.5 / 30f64.to_radians().cos(), crate::common::COLOR_LEFT_OF_CAMERA_LINK_M, 0.0];
+    assert!(p.distance_from(ahead).abs() < 1e-12);
 }

@@ -135,7 +135,9 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
         OutputFrame::levelled(sim.accel_optical(), "camera_level").expect("a valid accelerometer reading")
     };
     let mut perceiver = Perceiver::new(params.clone(), intr, frame);
-    let camera = Vector3::zeros();
+    // The simulator's world is centred on the colour camera, the output frame on camera_link
+    // (level, no yaw): the colour camera is to camera_link's left.
+    let camera = Vector3::new(0.0, crate::common::COLOR_LEFT_OF_CAMERA_LINK_M as f32, 0.0);
     let mut scores = Scores::default();
     let mut last_id: HashMap<usize, u32> = HashMap::new();
     let frames = (scene.duration * 30.0) as usize;
@@ -145,11 +147,13 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
         let f = sim.frame(&poses, false, params.lift.radius_px);
         let state = perceiver.process(&format!("{i:06}"), t, &f.detections, &f.depth).expect("frame processes");
         scores.frames += 1;
-        scores.present += f.truth.iter().filter(|t| t.in_view).count();
-        let pairs = assign(&state.people, &f.truth);
+        let truths: Vec<Truth> =
+            f.truth.iter().map(|t| Truth { pelvis: t.pelvis + camera, head: t.head + camera, ..t.clone() }).collect();
+        scores.present += truths.iter().filter(|t| t.in_view).count();
+        let pairs = assign(&state.people, &truths);
         scores.ghosts += state.people.len() - pairs.len();
         for (pi, who) in pairs {
-            let (p, truth) = (&state.people[pi], &f.truth[who]);
+            let (p, truth) = (&state.people[pi], &truths[who]);
             scores.covered += 1;
             scores.position_m.add((Vector3::from(p.position).xy() - truth.pelvis.xy()).norm());
             if last_id.insert(who, p.id).is_some_and(|prev| prev != p.id) {
