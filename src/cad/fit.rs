@@ -1,6 +1,8 @@
 //! Fit checks on the solids themselves: the Jetson board and the battery (with the DC-DC
 //! converter) fit their compartments with the printer's clearance on every side, the lids
-//! close on the box without touching it, walls are at least the minimum thickness, the
+//! close on the box without touching it and are screwed down with thread to spare, the battery
+//! lifts out past the converter, the switch clips into its wall from outside, walls are at
+//! least the minimum thickness, the
 //! standoffs stand under the board's holes (NVIDIA's, from the kit, not the box's own), the
 //! parts under the board are clear, every plug goes in through the I/O opening, the mount's
 //! holes line up with the camera's and its saddle fits the head's crown. Each compares a part
@@ -135,14 +137,18 @@ pub fn fit_checks(kit: &Kit) -> Vec<FitCheck> {
     let bat_hit = worst_overlap_shifted(&l.battery, &box_s, c);
     let dc_hit = worst_overlap_shifted(&l.dcdc, &box_s, c);
     let lid_hit = overlap(&cuboid(&l.battery), &lid_b) + overlap(&cuboid(&l.dcdc), &lid_b);
+    let side_by_side = overlap(&cuboid(&l.battery), &cuboid(&l.dcdc));
     out.push(check(
         "battery_fits",
-        bat_hit + dc_hit + lid_hit < TOUCH_MM3,
+        bat_hit + dc_hit + lid_hit + side_by_side < TOUCH_MM3,
         format!(
-            "battery {:?} mm and DC-DC {:?} mm moved {c} mm either way overlap the box by {:.3} mm^3, the lid by {lid_hit:.3} mm^3",
+            "battery {:?} mm and DC-DC {:?} mm moved {c} mm either way overlap the box by {:.3} mm^3, the lid by {lid_hit:.3} mm^3, each other by {side_by_side:.3} mm^3",
             kit.battery.size_mm, kit.dcdc.size_mm, bat_hit + dc_hit
         ),
     ));
+    out.push(battery_lifts_out(kit, &l, &box_s));
+    out.push(switch_fits(kit, &l, &box_s, &box_mesh, &lid_b));
+    out.push(lids_screw_down(kit, &l, &box_mesh, &[&lid_j, &lid_b]));
 
     for (name, lid) in [("lid_jetson_fits", &lid_j), ("lid_battery_fits", &lid_b)] {
         let worst = [[0.0, 0.0], [c, 0.0], [-c, 0.0], [0.0, c], [0.0, -c]]
@@ -266,6 +272,141 @@ fn plugs_go_in(kit: &Kit, l: &BoxLayout, box_s: &Manifold, lid: &Manifold) -> Fi
     )
 }
 
+/// The battery comes out for charging with the lid off and nothing else moved: its footprint,
+/// from where it sits to above the lid, meets neither the box nor the converter.
+fn battery_lifts_out(kit: &Kit, l: &BoxLayout, box_s: &Manifold) -> FitCheck {
+    let b = &l.battery;
+    let up = Aabb::new(b.min, [b.max[0], b.max[1], l.body.max[2] + kit.lids.thickness_mm + 10.0]);
+    let (wall, converter) = (overlap(&cuboid(&up), box_s), overlap(&cuboid(&up), &cuboid(&l.dcdc)));
+    check(
+        "battery_lifts_out",
+        wall + converter < TOUCH_MM3,
+        format!(
+            "the battery's way up and out overlaps the box by {wall:.3} mm^3 and the converter by {converter:.3} mm^3"
+        ),
+    )
+}
+
+/// The switch (`power.switch_*`, its maker's drawing) clips into its wall from outside: the
+/// cut-out is open over its whole size, the wall around it is as thick as the clips hold, the
+/// bezel lies on flat wall with nothing outside in its way, and the body behind the wall
+/// touches nothing (the box, the battery, the converter, the lid).
+fn switch_fits(kit: &Kit, l: &BoxLayout, box_s: &Manifold, mesh: &TriMesh, lid: &Manifold) -> FitCheck {
+    let p = &kit.power;
+    let cut = &l.switch_cutout;
+    let [_, sy, sz] = cut.centre();
+    let (hy, hz) = (p.switch_cutout_mm[0] / 2.0, p.switch_cutout_mm[1] / 2.0);
+    let grid = |hy: f64, hz: f64| {
+        (0..=8).flat_map(move |i| {
+            (0..=8).map(move |k| (sy - hy + 2.0 * hy * i as f64 / 8.0, sz - hz + 2.0 * hz * k as f64 / 8.0))
+        })
+    };
+    // Through the wall, a hair inside the cut-out's outline.
+    let x_mid = kit.box_.wall_mm / 2.0;
+    let open = grid(hy - 0.05, hz - 0.05).all(|(y, z)| !mesh.contains([x_mid, y, z]));
+    // The wall the clips grip, measured beside the cut-out, and the bezel's ring of wall.
+    let [by, bz] = p.switch_bezel_mm.map(|v| v / 2.0);
+    let ring: Vec<(f64, f64)> =
+        grid(by - 0.05, bz - 0.05).filter(|(y, z)| (y - sy).abs() > hy + 0.2 || (z - sz).abs() > hz + 0.2).collect();
+    let thickness = solid_run(mesh, |x| [x, sy, sz + (hz + bz) / 2.0], -1.0, 10.0);
+    let flat = ring.iter().all(|&(y, z)| mesh.contains([0.05, y, z]) && !mesh.contains([-0.05, y, z]));
+    let [lo, hi] = p.switch_panel_mm;
+    let clips = (lo..=hi).contains(&thickness);
+    let body = cuboid(&l.switch_body);
+    let hits: Vec<String> = [
+        ("the box", overlap(&body, box_s)),
+        ("the battery", overlap(&body, &cuboid(&l.battery))),
+        ("the converter", overlap(&body, &cuboid(&l.dcdc))),
+        ("the battery lid", overlap(&body, lid)),
+        ("anything outside the bezel", overlap(&cuboid(&l.switch_bezel), box_s)),
+    ]
+    .into_iter()
+    .filter(|(_, v)| *v >= TOUCH_MM3)
+    .map(|(n, v)| format!("{n} ({v:.1} mm^3)"))
+    .collect();
+    let ok = open && clips && flat && hits.is_empty();
+    let mut detail = format!(
+        "{:?} mm cut-out {}, in {thickness:.2} mm of wall (its clips hold {lo}-{hi} mm), bezel {} flat wall",
+        p.switch_cutout_mm,
+        if open { "open" } else { "blocked" },
+        if flat { "on" } else { "not on" }
+    );
+    if !hits.is_empty() {
+        detail += &format!("; its {} mm deep body hits {}", p.switch_depth_mm, hits.join(", "));
+    }
+    check("switch_fits", ok, detail)
+}
+
+/// Each lid screws down: at every corner boss a screw of the BOM's length passes the plate
+/// (measured on the lid), its tip engages the BOM's insert by at least three pitches without
+/// reaching the bottom of the insert's bore (measured on the box), and the bore holds the
+/// insert.
+fn lids_screw_down(kit: &Kit, l: &BoxLayout, box_mesh: &TriMesh, lids: &[&Manifold]) -> FitCheck {
+    let top = l.body.max[2];
+    let screw = bom_screw_length(kit, "M3 x ", "lids");
+    let insert = bom_screw_length(kit, "M3 x ", "lid bosses");
+    let (Some(screw), Some(insert)) = (screw, insert) else {
+        return check(
+            "lids_screw_down",
+            false,
+            "the BOM names no \"M3 x L (lids ...)\" screw or no \"M3 x L ... (in the lid bosses)\" insert".into(),
+        );
+    };
+    let r_bore = kit.box_.lid_insert_hole_mm / 2.0;
+    let mut bad = Vec::new();
+    let mut worst_engagement = f64::INFINITY;
+    for (lid, layout) in lids.iter().zip([&l.lid_jetson, &l.lid_battery]) {
+        let lid_mesh = TriMesh::from_manifold(lid);
+        for &[x, y] in &layout.screws {
+            let z_plate = top + kit.lids.thickness_mm / 2.0;
+            let passes = screw_passes(&lid_mesh, |d, a, s| [x + d * a, y + d * s, z_plate], M3_MAJOR_MM / 2.0);
+            // The plate under the head, beside the hole.
+            let beside = x + kit.lids.screw_clearance_mm / 2.0 + 1.0;
+            let plate = solid_run(&lid_mesh, |z| [beside, y, z], top + kit.lids.thickness_mm + 1.0, top - 1.0);
+            let bore_ok =
+                screw_passes(box_mesh, |d, a, s| [x + d * a, y + d * s, top - 1.0], r_bore - INSERT_OFFSET_MM)
+                    && (0..8).all(|k| {
+                        let t = k as f64 * std::f64::consts::TAU / 8.0;
+                        box_mesh.contains([x + (r_bore + 0.6) * t.cos(), y + (r_bore + 0.6) * t.sin(), top - 1.0])
+                    });
+            let depth = free_run(box_mesh, |z| [x, y, z], top + 0.01, 0.0);
+            let tip = screw - plate;
+            let engagement = tip.min(insert);
+            worst_engagement = worst_engagement.min(engagement);
+            let mut why = Vec::new();
+            if !passes {
+                why.push("no hole in the lid".to_string());
+            }
+            if !bore_ok {
+                why.push("no walled insert bore in the box".to_string());
+            }
+            if engagement < MIN_ENGAGEMENT_MM {
+                why.push(format!("the screw engages {engagement:.1} mm of thread"));
+            }
+            if tip > depth - 0.2 || insert > depth {
+                why.push(format!(
+                    "the {depth:.1} mm bore is too shallow for a {insert} mm insert and a {tip:.1} mm tip"
+                ));
+            }
+            if !why.is_empty() {
+                bad.push(format!("[{x:.1}, {y:.1}]: {}", why.join(", ")));
+            }
+        }
+    }
+    let n = l.lid_jetson.screws.len() + l.lid_battery.screws.len();
+    check(
+        "lids_screw_down",
+        bad.is_empty(),
+        if bad.is_empty() {
+            format!(
+                "{n} M3 x {screw} screws hold the lids, each engaging at least {worst_engagement:.1} mm of a {insert} mm insert"
+            )
+        } else {
+            format!("lid screws (M3 x {screw}, inserts {insert} mm): {}", bad.join("; "))
+        },
+    )
+}
+
 /// Every wall of every part against `printer.min_wall_mm`.
 pub fn wall_thicknesses(kit: &Kit) -> Vec<(&'static str, f64)> {
     let b = &kit.box_;
@@ -277,6 +418,7 @@ pub fn wall_thicknesses(kit: &Kit) -> Vec<(&'static str, f64)> {
         ("box.partition_mm", b.partition_mm),
         ("box standoff wall around an insert", (b.standoff_diameter_mm - b.insert_hole_mm) / 2.0),
         ("box floor under an insert", b.floor_mm + b.standoff_height_mm - b.insert_depth_mm),
+        ("box lid boss around an insert", (b.lid_boss_diameter_mm - b.lid_insert_hole_mm) / 2.0),
         ("box strap ear beside its slot", 2.0 * b.wall_mm),
         ("lids.thickness_mm", l.thickness_mm),
         ("lids.lip_wall_mm", l.lip_wall_mm),
@@ -436,4 +578,23 @@ fn saddle_on_crown(kit: &Kit, l: &MountLayout, mesh: &TriMesh) -> FitCheck {
             h.crown_radius_mm
         ),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_converter_stacked_on_the_battery_keeps_it_in_the_box() {
+        // The layout puts them side by side; put the converter back on top of the battery (as
+        // the box once had it) and the battery can no longer come out past it.
+        let kit = Kit::builtin();
+        let mut l = BoxLayout::new(&kit);
+        let box_s = parts::box_solid(&kit);
+        assert!(battery_lifts_out(&kit, &l, &box_s).ok);
+        let (b, d) = (l.battery, kit.dcdc.size_mm);
+        l.dcdc = Aabb::new([b.min[0], b.min[1], b.max[2]], [b.min[0] + d[0], b.min[1] + d[1], b.max[2] + d[2]]);
+        let c = battery_lifts_out(&kit, &l, &box_s);
+        assert!(!c.ok && c.detail.contains("the converter by"), "{}", c.detail);
+    }
 }

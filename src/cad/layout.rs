@@ -44,7 +44,7 @@ pub struct BoxLayout {
     /// Standoff centres `[x, y]` (the design's `box.standoffs_mm` placed with the board).
     pub standoffs: Vec<[f64; 2]>,
     pub battery: Aabb,
-    /// The DC-DC converter, on top of the battery.
+    /// The DC-DC converter, on the floor beside the battery: the battery lifts out past it.
     pub dcdc: Aabb,
     /// The two strap ears at the ends.
     pub ears: [Aabb; 2],
@@ -54,8 +54,13 @@ pub struct BoxLayout {
     pub vent_slots: Vec<Aabb>,
     /// The opening in the outer wall (y = 0) that the board's I/O edge faces.
     pub io_opening: Aabb,
-    /// The DC cable's exit through the battery bay's end wall at x = 0.
+    /// The DC cable's exit through the battery bay's end wall at x = 0, by the converter.
     pub cable_exit: Aabb,
+    /// The switch's cut-out through the battery bay's end wall at x = 0, by the battery.
+    pub switch_cutout: Aabb,
+    /// The switch's body behind that wall, and its bezel on the outside.
+    pub switch_body: Aabb,
+    pub switch_bezel: Aabb,
     /// The lids' plates and lips, in the box frame (where they sit when closed).
     pub lid_jetson: LidLayout,
     pub lid_battery: LidLayout,
@@ -68,6 +73,10 @@ pub struct LidLayout {
     pub lip_outer: Aabb,
     pub lip_inner: Aabb,
     pub vent_slots: Vec<Aabb>,
+    /// The screws `[x, y]` through the plate into the bay's corner bosses.
+    pub screws: Vec<[f64; 2]>,
+    /// The diameter cleared around each boss in the lip (the boss and the clearance).
+    pub boss_keepout_mm: f64,
 }
 
 impl BoxLayout {
@@ -81,11 +90,15 @@ impl BoxLayout {
         let bat = &kit.battery.size_mm;
         let dc = &kit.dcdc.size_mm;
         let mb = b.battery_margin_mm;
-        let bx = bat[0].max(dc[0]) + 2.0 * mb + b.dcdc_bay_mm;
-        let by = bat[1].max(dc[1]) + 2.0 * mb;
+        let boss = b.lid_boss_diameter_mm;
+        // The battery bay, along x: the wiring strip, the battery, and a corner boss beyond it;
+        // across: the converter by the partition, the battery by the outer wall, side by side
+        // on the floor so that the battery lifts out without the converter moving.
+        let bx = (b.wiring_strip_mm + mb + bat[0] + mb + boss).max(mb + dc[0] + mb + boss + b.wiring_strip_mm);
+        let by = mb + dc[1] + mb + bat[1] + mb;
         let x_in = jx.max(bx);
         let h = (b.standoff_height_mm + j.size_mm[2] + j.heatsink_headroom_mm)
-            .max(bat[2] + dc[2] + kit.lids.lip_depth_mm + c); // the lids' lips stay above the battery stack
+            .max(bat[2].max(dc[2]) + kit.lids.lip_depth_mm + c); // the lids' lips stay above the battery
         let body = Aabb::new([0.0, 0.0, 0.0], [x_in + 2.0 * w, w + jy + pt + by + w, f + h]);
         let top = f + h;
         let jetson_bay = Aabb::new([w, w, f], [w + x_in, w + jy, top]);
@@ -106,11 +119,12 @@ impl BoxLayout {
         // board) in the box: the I/O edge faces the outer wall at y = 0, the jack at the port end.
         let standoffs = b.standoffs_mm.iter().map(|&p| board_to_box(&board, p)).collect();
 
-        // Battery against the far end (the bay with the wiring is at the port end, x = 0).
-        let bat_min = [w + x_in - mb - bat[0], battery_bay.min[1] + mb, f];
+        // The battery after the wiring strip (at the port end, x = 0) by the outer wall; the
+        // converter towards the far end by the partition, each clear of the corner bosses.
+        let bat_min = [w + b.wiring_strip_mm + mb, battery_bay.max[1] - mb - bat[1], f];
         let battery = Aabb::new(bat_min, [bat_min[0] + bat[0], bat_min[1] + bat[1], f + bat[2]]);
-        let dc_min = [w + x_in - mb - dc[0], battery_bay.min[1] + mb, f + bat[2]];
-        let dcdc = Aabb::new(dc_min, [dc_min[0] + dc[0], dc_min[1] + dc[1], dc_min[2] + dc[2]]);
+        let dc_min = [w + x_in - boss - mb - dc[0], battery_bay.min[1] + mb, f];
+        let dcdc = Aabb::new(dc_min, [dc_min[0] + dc[0], dc_min[1] + dc[1], f + dc[2]]);
 
         // Strap ears at both ends, level with the floor.
         let [slot_len, slot_w] = b.strap_slot_mm;
@@ -157,12 +171,23 @@ impl BoxLayout {
             Aabb::new([lo(0), -1.0, lo(2)], [hi(0), w + 1.0, hi(2).min(top + 1.0)])
         };
 
+        // Both through the battery bay's end wall at x = 0: the DC cable by the converter, low;
+        // the switch by the battery, halfway up (`power.switch_*`, the maker's drawing).
         let d = b.cable_hole_diameter_mm;
-        let cy = battery_bay.centre()[1];
+        let cy = dcdc.centre()[1];
         let cable_exit = Aabb::new([-1.0, cy - d / 2.0, f + 2.0], [w + 1.0, cy + d / 2.0, f + 2.0 + d]);
+        let p = &kit.power;
+        let (sy, sz) = (battery.centre()[1], (f + top) / 2.0);
+        let around = |[wy, wz]: [f64; 2], x0: f64, x1: f64| {
+            Aabb::new([x0, sy - wy / 2.0, sz - wz / 2.0], [x1, sy + wy / 2.0, sz + wz / 2.0])
+        };
+        let switch_cutout = around(p.switch_cutout_mm, -1.0, w + 1.0);
+        let switch_body = around(p.switch_cutout_mm, w, w + p.switch_depth_mm);
+        let switch_bezel = around(p.switch_bezel_mm, -BEZEL_HEIGHT_MM, 0.0);
 
         let l = &kit.lids;
-        let lid = |bay: &Aabb, y0: f64, y1: f64, vents: u32| {
+        let keepout = boss + 2.0 * c;
+        let lid = |bay: &Aabb, y0: f64, y1: f64, vents: u32, over: &Aabb| {
             let plate = Aabb::new([0.0, y0, top], [body.max[0], y1, top + l.thickness_mm]);
             let lip_outer = Aabb::new(
                 [bay.min[0] + c, bay.min[1] + c, top - l.lip_depth_mm],
@@ -173,23 +198,32 @@ impl BoxLayout {
                 [lip_outer.min[0] + lw, lip_outer.min[1] + lw, top - l.lip_depth_mm - 1.0],
                 [lip_outer.max[0] - lw, lip_outer.max[1] - lw, top],
             );
-            let n = vents.max(1) as f64;
-            let span = 0.8 * (lip_inner.max[0] - lip_inner.min[0]);
-            let pitch = span / n;
+            // Slots across what they cool (`over`), within the lip and clear of the bosses.
+            let (x0, x1) = (over.min[0].max(lip_inner.min[0] + keepout), over.max[0].min(lip_inner.max[0] - keepout));
+            let (sy0, sy1) =
+                (over.min[1].max(lip_inner.min[1]) + VENT_END_MM, over.max[1].min(lip_inner.max[1]) - VENT_END_MM);
+            let pitch = (x1 - x0) / vents.max(1) as f64;
             let vent_slots = (0..vents)
                 .map(|i| {
-                    let xc = bay.centre()[0] - span / 2.0 + pitch * (i as f64 + 0.5);
+                    let xc = x0 + pitch * (i as f64 + 0.5);
                     Aabb::new(
-                        [xc - l.vent_slot_width_mm / 2.0, lip_inner.min[1] + 4.0, top - 1.0],
-                        [xc + l.vent_slot_width_mm / 2.0, lip_inner.max[1] - 4.0, top + l.thickness_mm + 1.0],
+                        [xc - l.vent_slot_width_mm / 2.0, sy0, top - 1.0],
+                        [xc + l.vent_slot_width_mm / 2.0, sy1, top + l.thickness_mm + 1.0],
                     )
                 })
                 .collect();
-            LidLayout { plate, lip_outer, lip_inner, vent_slots }
+            LidLayout {
+                plate,
+                lip_outer,
+                lip_inner,
+                vent_slots,
+                screws: corner_bosses(bay, boss),
+                boss_keepout_mm: keepout,
+            }
         };
         let mid = partition.centre()[1];
-        let lid_jetson = lid(&jetson_bay, 0.0, mid - c / 2.0, l.vent_slot_count);
-        let lid_battery = lid(&battery_bay, mid + c / 2.0, body.max[1], 0);
+        let lid_jetson = lid(&jetson_bay, 0.0, mid - c / 2.0, l.vent_slot_count, &board);
+        let lid_battery = lid(&battery_bay, mid + c / 2.0, body.max[1], l.battery_vent_slot_count, &dcdc);
 
         BoxLayout {
             outer,
@@ -207,10 +241,28 @@ impl BoxLayout {
             vent_slots,
             io_opening,
             cable_exit,
+            switch_cutout,
+            switch_body,
+            switch_bezel,
             lid_jetson,
             lid_battery,
         }
     }
+}
+
+/// How far the switch's bezel stands out of the wall (for the fit check's probe), mm.
+const BEZEL_HEIGHT_MM: f64 = 3.0;
+/// Vent slots stop this far short of the ends of what they cool, mm (the plate keeps a rim).
+const VENT_END_MM: f64 = 2.0;
+/// Each corner boss reaches this far into the two walls it stands against, so that the union
+/// is one solid rather than two touching along a line, mm.
+const BOSS_INTO_WALL_MM: f64 = 1.0;
+
+/// The centres of the four corner bosses of a bay, `diameter` wide.
+pub fn corner_bosses(bay: &Aabb, diameter: f64) -> Vec<[f64; 2]> {
+    let i = diameter / 2.0 - BOSS_INTO_WALL_MM;
+    let (x0, x1, y0, y1) = (bay.min[0] + i, bay.max[0] - i, bay.min[1] + i, bay.max[1] - i);
+    vec![[x0, y0], [x1, y0], [x0, y1], [x1, y1]]
 }
 
 /// A board-frame point (origin at the DC-jack end of the I/O edge, x along it, y into the

@@ -6,15 +6,19 @@
 //! - [`parts`]: the solids;
 //! - [`mesh`]: meshes, STL, and the closed-2-manifold checks;
 //! - [`fit`]: fit checks on the solids;
-//! - [`slicer`]: PrusaSlicer's filament use and print time.
-//! - [`preview`]: preview pictures for the docs.
+//! - [`slicer`]: PrusaSlicer's filament use and print time, and the print settings;
+//! - [`threemf`]: 3MF files with the print settings;
+//! - [`preview`]: preview pictures for the docs;
+//! - [`assembly`]: the kit put together (the bought parts in the box, an exploded view).
 
+pub mod assembly;
 pub mod fit;
 pub mod layout;
 pub mod mesh;
 pub mod parts;
 pub mod preview;
 pub mod slicer;
+pub mod threemf;
 
 use std::path::{Path, PathBuf};
 
@@ -46,6 +50,10 @@ impl BuiltPart {
     pub fn file_name(&self) -> String {
         format!("{}.stl", self.name.as_str())
     }
+
+    pub fn file_name_3mf(&self) -> String {
+        format!("{}.3mf", self.name.as_str())
+    }
 }
 
 /// Builds every part in its print orientation.
@@ -60,14 +68,18 @@ pub fn build_all(kit: &Kit) -> Vec<BuiltPart> {
         .collect()
 }
 
-/// Writes each part's STL into `dir` (created when missing); returns the paths.
-pub fn write_parts(parts: &[BuiltPart], dir: &Path) -> Result<Vec<PathBuf>> {
+/// Writes each part's STL and 3MF (with the kit's print settings) into `dir` (created when
+/// missing), each through a temporary file so that an interrupted build leaves no half-written
+/// part; returns the STL paths.
+pub fn write_parts(kit: &Kit, parts: &[BuiltPart], dir: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let write = |path: PathBuf, bytes: &[u8]| crate::atomic::write(&path, bytes).map_err(|(p, e)| Error::io(&p, e));
     parts
         .iter()
         .map(|p| {
             let path = dir.join(p.file_name());
-            std::fs::write(&path, &p.stl).map_err(|e| Error::io(&path, e))?;
+            write(path.clone(), &p.stl)?;
+            write(dir.join(p.file_name_3mf()), &threemf::to_3mf(kit, p.name.as_str(), &p.mesh)?)?;
             Ok(path)
         })
         .collect()

@@ -115,25 +115,40 @@ pub fn box_solid(kit: &Kit) -> Manifold {
     let standoffs = union_all(l.standoffs.iter().map(|[x, y]| cyl_z(*x, *y, f - 0.01, z1, b.standoff_diameter_mm)));
     let inserts =
         union_all(l.standoffs.iter().map(|[x, y]| cyl_z(*x, *y, z1 - b.insert_depth_mm, z1 + 1.0, b.insert_hole_mm)));
-    let cuts =
-        union_all(l.vent_slots.iter().chain([&l.io_opening, &l.cable_exit]).chain(l.strap_slots.iter()).map(cuboid));
-    shell.union(&standoffs).difference(&inserts).difference(&cuts)
+    // The lids' corner bosses, full height, each with an M3 insert's hole from the top.
+    let top = l.body.max[2];
+    let lid_screws: Vec<[f64; 2]> = l.lid_jetson.screws.iter().chain(&l.lid_battery.screws).copied().collect();
+    let bosses = union_all(lid_screws.iter().map(|[x, y]| cyl_z(*x, *y, f - 0.01, top, b.lid_boss_diameter_mm)));
+    let lid_inserts = union_all(
+        lid_screws.iter().map(|[x, y]| cyl_z(*x, *y, top - b.lid_insert_depth_mm, top + 1.0, b.lid_insert_hole_mm)),
+    );
+    let cuts = union_all(
+        l.vent_slots
+            .iter()
+            .chain([&l.io_opening, &l.cable_exit, &l.switch_cutout])
+            .chain(l.strap_slots.iter())
+            .map(cuboid),
+    );
+    shell.union(&standoffs).union(&bosses).difference(&inserts).difference(&lid_inserts).difference(&cuts)
 }
 
-fn lid_solid(lid: &LidLayout) -> Manifold {
-    let lip = cuboid(&lid.lip_outer).difference(&cuboid(&lid.lip_inner));
+fn lid_solid(kit: &Kit, lid: &LidLayout) -> Manifold {
+    let (z0, z1) = (lid.lip_outer.min[2] - 1.0, lid.plate.max[2] + 1.0);
+    let notches = union_all(lid.screws.iter().map(|[x, y]| cyl_z(*x, *y, z0, lid.plate.min[2], lid.boss_keepout_mm)));
+    let lip = cuboid(&lid.lip_outer).difference(&cuboid(&lid.lip_inner)).difference(&notches);
+    let holes = union_all(lid.screws.iter().map(|[x, y]| cyl_z(*x, *y, z0, z1, kit.lids.screw_clearance_mm)));
     let vents = union_all(lid.vent_slots.iter().map(cuboid));
-    cuboid(&lid.plate).union(&lip).difference(&vents)
+    cuboid(&lid.plate).union(&lip).difference(&vents).difference(&holes)
 }
 
 /// The Jetson lid, closed on the box (box frame).
 pub fn lid_jetson_solid(kit: &Kit) -> Manifold {
-    lid_solid(&BoxLayout::new(kit).lid_jetson)
+    lid_solid(kit, &BoxLayout::new(kit).lid_jetson)
 }
 
 /// The battery lid, closed on the box (box frame).
 pub fn lid_battery_solid(kit: &Kit) -> Manifold {
-    lid_solid(&BoxLayout::new(kit).lid_battery)
+    lid_solid(kit, &BoxLayout::new(kit).lid_battery)
 }
 
 /// A part where it sits in its layout's frame.

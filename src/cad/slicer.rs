@@ -76,23 +76,37 @@ pub fn available() -> bool {
     Command::new(PRUSA_SLICER).arg("--help").output().map(|o| o.status.success()).unwrap_or(false)
 }
 
+/// The kit's printer settings as PrusaSlicer configuration keys and values: given as
+/// command-line options to [`slice`], and written into the 3MF files ([`super::threemf`]).
+pub fn settings(kit: &Kit) -> Vec<(&'static str, String)> {
+    let p = &kit.printer;
+    vec![
+        ("nozzle_diameter", p.nozzle_mm.to_string()),
+        ("layer_height", p.layer_height_mm.to_string()),
+        ("first_layer_height", p.layer_height_mm.to_string()),
+        ("perimeters", p.perimeters.to_string()),
+        ("fill_density", format!("{}%", p.infill_percent)),
+        ("filament_type", p.filament.clone()),
+        ("filament_diameter", p.filament_diameter_mm.to_string()),
+        ("filament_density", p.filament_density_g_cm3.to_string()),
+        ("filament_cost", p.filament_price_eur_per_kg.to_string()),
+        ("brim_width", p.brim_mm.to_string()),
+        ("bed_shape", format!("0x0,{}x0,{}x{},0x{}", p.bed_mm[0], p.bed_mm[0], p.bed_mm[1], p.bed_mm[1])),
+        ("max_print_height", p.bed_mm[2].to_string()),
+    ]
+}
+
 /// Slices `stl` with the kit's printer settings.
 pub fn slice(kit: &Kit, stl: &Path) -> Result<SliceResult> {
     let p = &kit.printer;
     let dir = tempfile_dir()?;
     let gcode = dir.join("part.gcode");
-    let output = Command::new(PRUSA_SLICER)
-        .arg("--export-gcode")
-        .args(["--nozzle-diameter", &p.nozzle_mm.to_string()])
-        .args(["--layer-height", &p.layer_height_mm.to_string()])
-        .args(["--first-layer-height", &p.layer_height_mm.to_string()])
-        .args(["--filament-diameter", &p.filament_diameter_mm.to_string()])
-        .args(["--filament-density", &p.filament_density_g_cm3.to_string()])
-        .args(["--filament-cost", &p.filament_price_eur_per_kg.to_string()])
-        .args(["--fill-density", &format!("{}%", p.infill_percent)])
-        .args(["--perimeters", &p.perimeters.to_string()])
-        .args(["--bed-shape", &format!("0x0,{}x0,{}x{},0x{}", p.bed_mm[0], p.bed_mm[0], p.bed_mm[1], p.bed_mm[1])])
-        .args(["--max-print-height", &p.bed_mm[2].to_string()])
+    let mut command = Command::new(PRUSA_SLICER);
+    command.arg("--export-gcode");
+    for (key, value) in settings(kit) {
+        command.arg(format!("--{}", key.replace('_', "-"))).arg(value);
+    }
+    let output = command
         .args(["--center", &format!("{},{}", p.bed_mm[0] / 2.0, p.bed_mm[1] / 2.0)])
         .arg("--output")
         .arg(&gcode)

@@ -14,14 +14,14 @@ use crate::kit::Kit;
 
 #[derive(Debug, Subcommand)]
 pub enum CadCommand {
-    /// Generate the STL files of every printed part.
+    /// Generate the STL and 3MF (with the print settings) files of every printed part.
     Build(BuildArgs),
     /// Check STL files: closed 2-manifold, one shell, volume, mass, up to date; and the fit checks.
     Check(CheckArgs),
     /// The nominal pose of camera_link (and the colour and depth optical frames) relative to the
     /// mount's base, or in Pepper's Head frame (--frame Head).
     Pose(PoseArgs),
-    /// Render a preview picture (PNG) of every part, for the docs.
+    /// Render a preview picture (PNG) of every part, the kit put together and an exploded view, for the docs.
     Preview(PreviewArgs),
 }
 
@@ -160,7 +160,7 @@ fn build(args: BuildArgs, out: &Output) -> Result<()> {
     let t0 = Instant::now();
     let parts = cad::build_all(&kit);
     let build_s = t0.elapsed().as_secs_f64();
-    let paths = cad::write_parts(&parts, &args.out)?;
+    let paths = cad::write_parts(&kit, &parts, &args.out)?;
     let mut print = slicer::PrintFile::load(&args.out)?;
     for (part, path) in parts.iter().zip(&paths) {
         let report = part.mesh.check();
@@ -174,6 +174,7 @@ fn build(args: BuildArgs, out: &Output) -> Result<()> {
         out.record(&serde_json::json!({
             "part": part.name.as_str(),
             "file": path,
+            "file_3mf": args.out.join(part.file_name_3mf()),
             "triangles": report.triangles,
             "volume_mm3": report.volume_mm3,
             "closed": report.ok(),
@@ -241,6 +242,13 @@ fn preview(args: PreviewArgs, out: &Output) -> Result<()> {
         super::images::write_atomic(&img, &path)?;
         out.record(&serde_json::json!({"part": part.name.as_str(), "preview": path}));
         out.text(format!("{:<13} {}", part.name.as_str(), path.display()));
+    }
+    for (name, view) in [("assembly", cad::assembly::View::Open), ("exploded", cad::assembly::View::Exploded)] {
+        let img = cad::assembly::render(&kit, view, args.width, args.height);
+        let path = args.out.join(format!("{name}.png"));
+        super::images::write_atomic(&img, &path)?;
+        out.record(&serde_json::json!({"picture": name, "preview": path}));
+        out.text(format!("{name:<13} {}", path.display()));
     }
     Ok(())
 }

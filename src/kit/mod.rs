@@ -45,6 +45,8 @@ pub struct Printer {
     pub filament_price_eur_per_kg: f64,
     pub infill_percent: u32,
     pub perimeters: u32,
+    /// Brim around each part's first layer (PETG corners lift), 0 for none.
+    pub brim_mm: f64,
 }
 
 /// One Jetson power mode and the average draw at the kit's DC input in it.
@@ -245,7 +247,9 @@ pub struct BoxParams {
     pub partition_mm: f64,
     pub jetson_margin_mm: f64,
     pub battery_margin_mm: f64,
-    pub dcdc_bay_mm: f64,
+    /// The battery bay's port end, before the battery: room for the switch's body behind the
+    /// end wall, the fuse, the alarm and the cable exit.
+    pub wiring_strip_mm: f64,
     pub standoff_height_mm: f64,
     pub standoff_diameter_mm: f64,
     /// The standoffs in the board frame: the design's answer to `jetson.holes_mm`.
@@ -261,6 +265,11 @@ pub struct BoxParams {
     pub io_opening_margin_mm: f64,
     /// `[length, width]` of each of the two strap slots in the floor.
     pub strap_slot_mm: [f64; 2],
+    /// The bosses in each bay's corners that the lids are screwed to: their diameter, and the
+    /// hole and depth for the M3 heat-set insert pressed into each from the top (the BOM's).
+    pub lid_boss_diameter_mm: f64,
+    pub lid_insert_hole_mm: f64,
+    pub lid_insert_depth_mm: f64,
 }
 
 /// Pepper's head where the mount sits: its crown, in the `Head` frame (x forward, z up, origin
@@ -296,7 +305,12 @@ pub struct LidParams {
     pub lip_depth_mm: f64,
     pub lip_wall_mm: f64,
     pub vent_slot_width_mm: f64,
+    /// Slots over the Jetson (its fan's intake).
     pub vent_slot_count: u32,
+    /// Slots in the battery lid, over the DC-DC converter (its heat).
+    pub battery_vent_slot_count: u32,
+    /// The hole for each M3 lid screw, through the plate over a corner boss.
+    pub screw_clearance_mm: f64,
 }
 
 /// Anything else that is bought.

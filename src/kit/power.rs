@@ -148,6 +148,13 @@ pub struct Power {
     pub fuse_derating: f64,
     pub switch_rating_a: f64,
     pub switch_place: SwitchPlace,
+    /// The snap-in switch's panel cut-out `[width, height]`, its body's depth behind the panel,
+    /// its bezel `[width, height]` on the outside, and the panel thicknesses its clips hold
+    /// `[min, max]` (the switch maker's drawing).
+    pub switch_cutout_mm: [f64; 2],
+    pub switch_depth_mm: f64,
+    pub switch_bezel_mm: [f64; 2],
+    pub switch_panel_mm: [f64; 2],
     /// The developer kit's DC input range `[min, max]` and its maximum current.
     pub jetson_input_v: [f64; 2],
     pub jetson_input_max_a: f64,

@@ -62,6 +62,7 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
     p.positive("printer.filament_diameter_mm", pr.filament_diameter_mm);
     p.positive("printer.filament_density_g_cm3", pr.filament_density_g_cm3);
     p.non_negative("printer.filament_price_eur_per_kg", pr.filament_price_eur_per_kg);
+    p.non_negative("printer.brim_mm", pr.brim_mm);
     p.check(pr.infill_percent <= 100, || {
         format!("printer.infill_percent = {}: must be at most 100", pr.infill_percent)
     });
@@ -171,6 +172,17 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
     p.positive("power.fuse_a", w.fuse_a);
     p.fraction("power.fuse_derating", w.fuse_derating);
     p.positive("power.switch_rating_a", w.switch_rating_a);
+    p.positive_all("power.switch_cutout_mm", &w.switch_cutout_mm);
+    p.positive("power.switch_depth_mm", w.switch_depth_mm);
+    p.check(w.switch_bezel_mm[0] > w.switch_cutout_mm[0] && w.switch_bezel_mm[1] > w.switch_cutout_mm[1], || {
+        format!(
+            "power.switch_bezel_mm = {:?}: must be larger than the cut-out {:?}, or the switch falls through",
+            w.switch_bezel_mm, w.switch_cutout_mm
+        )
+    });
+    p.check(w.switch_panel_mm[0] > 0.0 && w.switch_panel_mm[0] <= w.switch_panel_mm[1], || {
+        format!("power.switch_panel_mm = {:?}: must be [min, max] with 0 < min <= max", w.switch_panel_mm)
+    });
     p.positive("power.jetson_input_max_a", w.jetson_input_max_a);
     p.check(w.jetson_input_v[0] > 0.0 && w.jetson_input_v[0] < w.jetson_input_v[1], || {
         format!("power.jetson_input_v = {:?}: must be [min, max] with 0 < min < max", w.jetson_input_v)
@@ -238,7 +250,20 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
     }
     p.non_negative("box.jetson_margin_mm", x.jetson_margin_mm);
     p.non_negative("box.battery_margin_mm", x.battery_margin_mm);
-    p.non_negative("box.dcdc_bay_mm", x.dcdc_bay_mm);
+    p.non_negative("box.wiring_strip_mm", x.wiring_strip_mm);
+    for (k, v) in [
+        ("lid_boss_diameter_mm", x.lid_boss_diameter_mm),
+        ("lid_insert_hole_mm", x.lid_insert_hole_mm),
+        ("lid_insert_depth_mm", x.lid_insert_depth_mm),
+    ] {
+        p.positive(&format!("box.{k}"), v);
+    }
+    p.check(x.lid_insert_hole_mm < x.lid_boss_diameter_mm, || {
+        format!(
+            "box.lid_insert_hole_mm = {}: not smaller than the boss (box.lid_boss_diameter_mm = {})",
+            x.lid_insert_hole_mm, x.lid_boss_diameter_mm
+        )
+    });
     p.non_negative("box.io_opening_margin_mm", x.io_opening_margin_mm);
     p.check(x.standoffs_mm.len() == j.holes_mm.len(), || {
         format!("box.standoffs_mm has {} standoffs for the board's {} holes", x.standoffs_mm.len(), j.holes_mm.len())
@@ -263,6 +288,7 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
     p.positive("lids.lip_depth_mm", l.lip_depth_mm);
     p.positive("lids.lip_wall_mm", l.lip_wall_mm);
     p.positive("lids.vent_slot_width_mm", l.vent_slot_width_mm);
+    p.positive("lids.screw_clearance_mm", l.screw_clearance_mm);
 
     p.positive("mass_limits.head_g", kit.mass_limits.head_g);
     p.positive("mass_limits.back_g", kit.mass_limits.back_g);

@@ -110,7 +110,7 @@ fn every_part_slices_with_prusa_slicer() {
     let kit = Kit::builtin();
     let dir = tempfile::tempdir().unwrap();
     let parts = cad::build_all(&kit);
-    let paths = cad::write_parts(&parts, dir.path()).unwrap();
+    let paths = cad::write_parts(&kit, &parts, dir.path()).unwrap();
     for (part, path) in parts.iter().zip(&paths) {
         let r = slicer::slice(&kit, path).unwrap_or_else(|e| panic!("{}: {e}", part.name.as_str()));
         let solid_cm3 = part.mesh.volume() / 1000.0;
@@ -159,7 +159,10 @@ fn fit_checks_fail_when_the_parameters_leave_no_clearance() {
         let k = kit.with_overrides(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap();
         fit::fit_checks(&k).into_iter().filter(|c| !c.ok).map(|c| c.name).collect()
     };
-    assert_eq!(failing(&["box.jetson_margin_mm=0.1"]), ["board_fits"]);
+    // No margin round the board: it touches the walls, and the lid's lip, 1.9 mm in from the
+    // walls, dips into the air above the board's edge (the box is only as tall as the board's
+    // stack and headroom).
+    assert_eq!(failing(&["box.jetson_margin_mm=0.1"]), ["board_fits", "heatsink_headroom"]);
     assert!(failing(&["box.battery_margin_mm=0.0"]).contains(&"battery_fits".to_string()));
     assert_eq!(failing(&["lids.lip_wall_mm=1.0"]), ["walls_at_least_min_wall"]);
     // Larger clearance still builds closed parts that fit, once the tripod screw's counterbore
@@ -367,4 +370,111 @@ fn the_preview_pictures_in_the_docs_are_what_the_renderer_makes() {
         let share = filled as f64 / (fresh.width() * fresh.height()) as f64;
         assert!((0.1..0.9).contains(&share), "{}: {share:.2}", part.name.as_str());
     }
+    for (name, view) in [("assembly", cad::assembly::View::Open), ("exploded", cad::assembly::View::Exploded)] {
+        let path = root().join(cad::PREVIEW_DIR).join(format!("{name}.png"));
+        let committed = image::open(&path)
+            .unwrap_or_else(|e| panic!("{}: {e} (run `pepper-kit cad preview`)", path.display()))
+            .to_rgb8();
+        let fresh = cad::assembly::render(&kit, view, committed.width(), committed.height());
+        assert!(committed == fresh, "{} is out of date: run `pepper-kit cad preview`", path.display());
+    }
+}
+
+/// The fit checks failing on the default kit with one text replaced in its TOML (a bought
+/// part's name in the BOM, which carries its size).
+fn failing_fit_checks_with_text(from: &str, to: &str) -> Vec<String> {
+    assert!(pepper_kit::kit::DEFAULT_KIT_TOML.contains(from), "{from}");
+    let text = pepper_kit::kit::DEFAULT_KIT_TOML.replace(from, to);
+    let k = Kit::parse(&text, std::path::Path::new("k.toml")).unwrap();
+    fit::fit_checks(&k).into_iter().filter(|c| !c.ok).map(|c| c.name).collect()
+}
+
+#[test]
+fn the_lids_are_screwed_down_with_the_boms_screws_and_inserts() {
+    // By hand: an M3 x 8 through the 3 mm plate leaves a 5 mm tip, in a 5.7 mm insert pressed
+    // into a 7.5 mm bore; four screws per lid.
+    let checks = fit::fit_checks(&Kit::builtin());
+    let d = &checks.iter().find(|c| c.name == "lids_screw_down").unwrap().detail;
+    assert!(d.contains("8 M3 x 8 screws") && d.contains("at least 5.0 mm of a 5.7 mm insert"), "{d}");
+    // Too short: an M3 x 4 engages 1 mm. Too long: an M3 x 12's 9 mm tip bottoms out.
+    assert_eq!(failing_fit_checks_with_text("Screw M3 x 8 (lids", "Screw M3 x 4 (lids"), ["lids_screw_down"]);
+    assert_eq!(failing_fit_checks_with_text("Screw M3 x 8 (lids", "Screw M3 x 12 (lids"), ["lids_screw_down"]);
+    // An insert longer than its bore.
+    assert_eq!(
+        failing_fit_checks_with_text("insert M3 x 5.7, brass (in the lid", "insert M3 x 8.1, brass (in the lid"),
+        ["lids_screw_down"]
+    );
+    // A 7 mm plate leaves the M3 x 8 one millimetre of thread; a 2.8 mm hole lets no M3 through.
+    assert_eq!(failing_fit_checks(&["lids.thickness_mm=7.0"]), ["lids_screw_down"]);
+    assert_eq!(failing_fit_checks(&["lids.screw_clearance_mm=2.8"]), ["lids_screw_down"]);
+    // A bore too shallow for the insert.
+    assert_eq!(failing_fit_checks(&["box.lid_insert_depth_mm=5.0"]), ["lids_screw_down"]);
+    // The lids still close over the bosses with the clearance either way (their lips are
+    // notched round them), and each lid's holes stand over its own bay's bosses.
+    assert!(failing_fit_checks(&["box.lid_boss_diameter_mm=10.0"]).is_empty());
+}
+
+#[test]
+fn the_switch_clips_into_the_end_wall_with_room_behind_it() {
+    let checks = fit::fit_checks(&Kit::builtin());
+    let d = &checks.iter().find(|c| c.name == "switch_fits").unwrap().detail;
+    // Measured on the mesh: the box's 2.4 mm wall, within the clips' 1-3 mm.
+    assert!(d.contains("cut-out open, in 2.4") && d.contains("mm of wall") && d.contains("bezel on flat wall"), "{d}");
+    // The switch maker's data moves, the box does not follow: each is caught.
+    // A 40 mm body runs into the battery (the wiring strip is 24 mm).
+    let f = fit::fit_checks(&Kit::builtin().with_overrides(&["power.switch_depth_mm=40.0".into()]).unwrap());
+    let s = f.iter().find(|c| c.name == "switch_fits").unwrap();
+    assert!(!s.ok && s.detail.contains("the battery"), "{}", s.detail);
+    // Clips for 1-2 mm panels do not hold on the 2.4 mm wall.
+    assert_eq!(failing_fit_checks(&["power.switch_panel_mm=[1.0, 2.0]"]), ["switch_fits"]);
+    // A bezel taller than the wall has no flat wall to lie on.
+    assert_eq!(failing_fit_checks(&["power.switch_bezel_mm=[21.0, 42.0]"]), ["switch_fits"]);
+    // A cut-out wider than the room by the battery reaches into the outer wall.
+    assert_eq!(
+        failing_fit_checks(&["power.switch_cutout_mm=[44.0, 12.9]", "power.switch_bezel_mm=[46.0, 15.0]"]),
+        ["switch_fits"]
+    );
+}
+
+#[test]
+fn the_3mf_files_carry_the_print_settings_and_prusa_slicer_reads_them() {
+    require_tool("prusa-slicer", "prusa-slicer");
+    let kit = Kit::builtin();
+    let committed = root().join(cad::STL_DIR);
+    for part in cad::build_all(&kit) {
+        let file = committed.join(part.file_name_3mf());
+        let bytes = std::fs::read(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        let now = cad::threemf::to_3mf(&kit, part.name.as_str(), &part.mesh).unwrap();
+        assert!(bytes == now, "{} is out of date: run `pepper-kit cad build --slice`", file.display());
+    }
+    // PrusaSlicer opens the file with no settings given and slices it with the kit's, not its
+    // own defaults (0.3 mm layers, 3 perimeters, 20 % infill, no brim): its G-code ends with
+    // the configuration it used.
+    let dir = tempfile::tempdir().unwrap();
+    let gcode = dir.path().join("lid.gcode");
+    let o = Command::new("prusa-slicer")
+        .arg("--export-gcode")
+        .arg("--output")
+        .arg(&gcode)
+        .arg(committed.join("lid_battery.3mf"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&gcode).unwrap();
+    for line in [
+        "; layer_height = 0.2",
+        "; perimeters = 4",
+        "; fill_density = 30%",
+        "; brim_width = 5",
+        "; filament_type = PETG",
+    ] {
+        assert!(text.lines().any(|l| l == line), "{line} not in the G-code's configuration");
+    }
+    // The same part as the STL sliced with the settings given on the command line.
+    let from_3mf = slicer::parse_gcode_summary(&text, "").unwrap();
+    let from_stl = slicer::PrintFile::load(&committed).unwrap().parts["lid_battery"].clone();
+    assert!(
+        (from_3mf.filament_g - from_stl.filament_g).abs() < 0.02 * from_stl.filament_g,
+        "3MF {from_3mf:?} vs STL {from_stl:?}"
+    );
 }

@@ -3,10 +3,6 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// The D435's colour camera sits this far to the left (+y) of `camera_link` (the depth origin),
-/// per realsense2_description's `_d435.urdf.xacro`: the tests' own statement of it.
-pub const COLOR_LEFT_OF_CAMERA_LINK_M: f64 = 0.015;
-
 /// The repository root.
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -98,7 +98,7 @@ pub fn camera_in_base(yaw: f64, pitch: f64) -> (Vector3<f64>, f64, f64) {
 pub fn color_camera_in_base(yaw: f64, pitch: f64) -> Vector3<f64> {
     let (c, _, _) = camera_in_base(yaw, pitch);
     let left = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw) * Vector3::y();
-    c + left * crate::common::COLOR_LEFT_OF_CAMERA_LINK_M
+    c + left * crate::synthetic::COLOR_LEFT_OF_CAMERA_LINK_M
 }
 
 /// One simulated frame of the sweep: the stamp, detections, depth and the person's pelvis in base_link.

@@ -40,7 +40,7 @@ impl Plane {
     /// up, its origin to the right of the colour camera's).
     pub fn distance_from(&self, p_camera_link: [f64; 3]) -> f64 {
         let [x, y, z] = p_camera_link;
-        let optical = Vector3::new(-(y - crate::common::COLOR_LEFT_OF_CAMERA_LINK_M), -z, x);
+        let optical = Vector3::new(-(y - crate::synthetic::COLOR_LEFT_OF_CAMERA_LINK_M), -z, x);
         self.normal().dot(&optical) - self.distance_m
     }
 
@@ -175,6 +175,6 @@ fn the_scene_truth_is_consistent() {
     let p = Plane { yaw_deg: 30.0, distance_m: 2.5 };
     assert!(angle_diff_deg(p.facing_yaw_deg(), 180.0) > 29.99 && angle_diff_deg(p.facing_yaw_deg(), 180.0) < 30.01);
     // The point 2.5 m straight ahead of the colour camera is on the plane.
-    let ahead = [2.5 / 30f64.to_radians().cos(), crate::common::COLOR_LEFT_OF_CAMERA_LINK_M, 0.0];
+    let ahead = [2.5 / 30f64.to_radians().cos(), crate::synthetic::COLOR_LEFT_OF_CAMERA_LINK_M, 0.0];
     assert!(p.distance_from(ahead).abs() < 1e-12);
 }

@@ -137,7 +137,7 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
     let mut perceiver = Perceiver::new(params.clone(), intr, frame);
     // The simulator's world is centred on the colour camera, the output frame on camera_link
     // (level, no yaw): the colour camera is to camera_link's left.
-    let camera = Vector3::new(0.0, crate::common::COLOR_LEFT_OF_CAMERA_LINK_M as f32, 0.0);
+    let camera = Vector3::new(0.0, super::COLOR_LEFT_OF_CAMERA_LINK_M as f32, 0.0);
     let mut scores = Scores::default();
     let mut last_id: HashMap<usize, u32> = HashMap::new();
     let frames = (scene.duration * 30.0) as usize;

@@ -25,6 +25,10 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
+/// The D435's colour camera sits this far to the left (+y) of `camera_link` (the depth origin),
+/// per realsense2_description's `_d435.urdf.xacro`: the tests' own statement of it.
+pub const COLOR_LEFT_OF_CAMERA_LINK_M: f64 = 0.015;
+
 use body::{Body, CAMERA_HEIGHT, Pose, body, ray_capsule};
 
 /// The wall behind the scene, metres ahead of the camera.
