@@ -128,9 +128,9 @@ impl BoxLayout {
 
         // Strap ears at both ends, level with the floor.
         let [slot_len, slot_w] = b.strap_slot_mm;
-        let ear_x = slot_w + 4.0 * w;
-        let ear_y = slot_len + 4.0 * w;
-        let ear_t = 2.0 * f;
+        let ear_x = slot_w + 2.0 * EAR_RIM_WALLS * w;
+        let ear_y = slot_len + 2.0 * EAR_RIM_WALLS * w;
+        let ear_t = EAR_THICKNESS_FLOORS * f;
         let yc = body.max[1] / 2.0;
         let ear = |x0: f64| Aabb::new([x0, yc - ear_y / 2.0, 0.0], [x0 + ear_x, yc + ear_y / 2.0, ear_t]);
         let ears = [ear(-ear_x), ear(body.max[0])];
@@ -146,10 +146,10 @@ impl BoxLayout {
 
         // Vent slots in the Jetson bay's far end wall (x = max), level with the heatsink.
         let n = b.vent_slot_count.max(1) as f64;
-        let span = 0.7 * jy;
+        let span = END_VENT_SPAN * jy;
         let pitch = span / n;
-        let vz0 = board.min[2] + 2.0;
-        let vz1 = top - 4.0;
+        let vz0 = board.min[2] + END_VENT_ABOVE_BOARD_MM;
+        let vz1 = top - END_VENT_BELOW_RIM_MM;
         let vent_slots = (0..b.vent_slot_count)
             .map(|i| {
                 let yc = jetson_bay.centre()[1] - span / 2.0 + pitch * (i as f64 + 0.5);
@@ -175,7 +175,8 @@ impl BoxLayout {
         // the switch by the battery, halfway up (`power.switch_*`, the maker's drawing).
         let d = b.cable_hole_diameter_mm;
         let cy = dcdc.centre()[1];
-        let cable_exit = Aabb::new([-1.0, cy - d / 2.0, f + 2.0], [w + 1.0, cy + d / 2.0, f + 2.0 + d]);
+        let (z0, z1) = (f + CABLE_EXIT_ABOVE_FLOOR_MM, f + CABLE_EXIT_ABOVE_FLOOR_MM + d);
+        let cable_exit = Aabb::new([-1.0, cy - d / 2.0, z0], [w + 1.0, cy + d / 2.0, z1]);
         let p = &kit.power;
         let (sy, sz) = (battery.centre()[1], (f + top) / 2.0);
         let around = |[wy, wz]: [f64; 2], x0: f64, x1: f64| {
@@ -250,6 +251,18 @@ impl BoxLayout {
     }
 }
 
+/// Each strap ear keeps this many wall thicknesses of rim on every side of its slot, and is
+/// this many floor thicknesses thick: it carries the robot's strap.
+const EAR_RIM_WALLS: f64 = 2.0;
+const EAR_THICKNESS_FLOORS: f64 = 2.0;
+/// The end wall's vents span this share of the bay's width (its ends keep the corners stiff),
+/// from this far above the board to this far below the rim (the lid's lip).
+const END_VENT_SPAN: f64 = 0.7;
+const END_VENT_ABOVE_BOARD_MM: f64 = 2.0;
+const END_VENT_BELOW_RIM_MM: f64 = 4.0;
+/// The cable exit's bottom this far above the floor, so that the hole's lower edge bridges
+/// over a solid base.
+const CABLE_EXIT_ABOVE_FLOOR_MM: f64 = 2.0;
 /// How far the switch's bezel stands out of the wall (for the fit check's probe), mm.
 const BEZEL_HEIGHT_MM: f64 = 3.0;
 /// Vent slots stop this far short of the ends of what they cool, mm (the plate keeps a rim).
