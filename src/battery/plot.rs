@@ -1,20 +1,53 @@
-//! `battery measure --plot FILE.svg`: the measured power trace (with its mean and p95) and the
-//! predicted discharge of the pack in the nominal and the worst case against the required
-//! minutes, drawn with plotters' SVG backend.
+//! `battery measure --plot FILE.svg|FILE.png`: the measured power trace (with its mean and p95)
+//! and the predicted discharge of the pack in the nominal and the worst case against the
+//! required minutes, drawn with plotters: its SVG backend or its bitmap backend, the text set in
+//! a TrueType font (DejaVu Sans, Debian's fonts-dejavu-core) through ab_glyph.
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::measure::{Prediction, Sample, Stats};
 
-/// The SVG text of the plot.
-pub fn svg(samples: &[Sample], stats: &Stats, p: &Prediction) -> Result<String, String> {
+/// The picture's size, pixels.
+const SIZE: (u32, u32) = (900, 640);
+
+/// Where Debian and Ubuntu keep the font the plots' text is set in.
+pub const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+
+/// Sets the plots' text in `font` (the bytes of a TrueType file): both backends measure their
+/// text with it.
+fn use_font(font: &'static [u8]) -> Result<(), String> {
+    plotters::style::register_font("sans-serif", FontStyle::Normal, font)
+        .map_err(|_| "the font is not a TrueType or OpenType font".to_string())
+}
+
+/// The SVG text of the plot, its text measured with `font`.
+pub fn svg(samples: &[Sample], stats: &Stats, p: &Prediction, font: &'static [u8]) -> Result<String, String> {
+    use_font(font)?;
     let mut buf = String::new();
-    draw(&mut buf, samples, stats, p).map_err(|e| format!("drawing the plot: {e}"))?;
+    draw(SVGBackend::with_string(&mut buf, SIZE).into_drawing_area(), samples, stats, p)
+        .map_err(|e| format!("drawing the plot: {e}"))?;
     Ok(buf)
 }
 
-fn draw(buf: &mut String, samples: &[Sample], stats: &Stats, p: &Prediction) -> Result<(), Box<dyn std::error::Error>> {
-    let root = SVGBackend::with_string(buf, (900, 640)).into_drawing_area();
+/// The plot as a picture, its text set in `font` (the bytes of a TrueType file).
+pub fn png(samples: &[Sample], stats: &Stats, p: &Prediction, font: &'static [u8]) -> Result<image::RgbImage, String> {
+    use_font(font)?;
+    let mut buf = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+    draw(BitMapBackend::with_buffer(&mut buf, SIZE).into_drawing_area(), samples, stats, p)
+        .map_err(|e| format!("drawing the plot: {e}"))?;
+    image::RgbImage::from_raw(SIZE.0, SIZE.1, buf).ok_or_else(|| "the picture's buffer has the wrong size".into())
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    samples: &[Sample],
+    stats: &Stats,
+    p: &Prediction,
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
     root.fill(&WHITE)?;
     let (top, bottom) = root.split_vertically(320);
 

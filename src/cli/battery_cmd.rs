@@ -236,12 +236,25 @@ fn measure_cmd(args: MeasureArgs, settings: &Settings, out: &Output) -> Result<(
         ));
     }
     if let Some(path) = &args.plot {
-        if path.extension().and_then(|e| e.to_str()) != Some("svg") {
-            return Err(Error::usage(format!("--plot {}: only SVG is drawn", path.display()))
-                .with_hint("name the file FILE.svg"));
+        let plot_error = |e: String| Error::runtime(format!("--plot {}", path.display()), e);
+        let extension = path.extension().and_then(|e| e.to_str());
+        if !matches!(extension, Some("svg" | "png")) {
+            return Err(Error::usage(format!("--plot {}: SVG or PNG are drawn", path.display()))
+                .with_hint("name the file FILE.svg or FILE.png"));
         }
-        let svg = crate::battery::plot::svg(&samples, &stats, &p).map_err(|e| Error::runtime("battery measure", e))?;
-        super::output::write_text_atomic(path, &svg)?;
+        let font_path = std::path::Path::new(crate::battery::plot::FONT);
+        let font = std::fs::read(font_path).map_err(|e| {
+            Error::io(font_path, e)
+                .with_hint("the plot's text is set in DejaVu Sans: apt-get install fonts-dejavu-core")
+        })?;
+        let font: &'static [u8] = Box::leak(font.into_boxed_slice());
+        if extension == Some("svg") {
+            let svg = crate::battery::plot::svg(&samples, &stats, &p, font).map_err(plot_error)?;
+            super::output::write_text_atomic(path, &svg)?;
+        } else {
+            let img = crate::battery::plot::png(&samples, &stats, &p, font).map_err(plot_error)?;
+            super::images::write_atomic(&img, path)?;
+        }
         out.record(&serde_json::json!({"event": "plot", "path": path}));
         out.text(format!("plot: {}", path.display()));
     }

@@ -161,13 +161,27 @@ fn a_tegrastats_log_gives_mean_p95_max_and_the_runtime_by_hand() {
     ] {
         assert!(text.contains(label), "{label} is not in the plot");
     }
+    // The same plot as a picture: the trace, the mean and the p95 in their colours, and the
+    // captions set in the font (dark pixels in the title's band, which is blank without text).
+    let png = t.path().join("trace.png");
+    let (_, code, err) =
+        measure(&["--tegrastats".into(), log_of(&t, "jp6.log"), "--plot".into(), png.to_str().unwrap().into()]);
+    assert_eq!(code, 0, "{err}");
+    let img = image::open(&png).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (900, 640));
+    for colour in [[0u8, 0, 255], [0, 255, 0], [255, 0, 0]] {
+        assert!(img.pixels().filter(|p| p.0 == colour).count() > 200, "no {colour:?} line");
+    }
+    let title_ink =
+        (0..900).flat_map(|x| (0..30).map(move |y| (x, y))).filter(|&(x, y)| img.get_pixel(x, y).0[0] < 128).count();
+    assert!(title_ink > 100, "the caption is not drawn: {title_ink} dark pixels");
     let (_, code, err) = measure(&[
         "--tegrastats".into(),
         log_of(&t, "jp6.log"),
         "--plot".into(),
-        t.path().join("x.png").to_str().unwrap().into(),
+        t.path().join("x.gif").to_str().unwrap().into(),
     ]);
-    assert!(code == 2 && err.contains("only SVG"), "{err}");
+    assert!(code == 2 && err.contains("SVG or PNG"), "{err}");
     // A log without power fields: refused, named.
     let (_, code, err) = measure(&["--tegrastats".into(), tegrastats_log(t.path(), "none.log", &["RAM 1/2MB".into()])]);
     assert_eq!(code, 2, "{err}");
