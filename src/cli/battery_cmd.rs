@@ -51,8 +51,8 @@ pub struct MeasureArgs {
     /// (its status file read before and after), and report its rate next to the power.
     #[arg(long)]
     pub under_load: bool,
-    /// Also draw the power trace and the predicted discharge into this SVG file.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Also draw the power trace and the predicted discharge into this SVG or PNG file.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
     pub plot: Option<PathBuf>,
     #[command(flatten)]
     pub connect: ConnectArgs,
