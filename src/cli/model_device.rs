@@ -260,7 +260,11 @@ pub(in crate::cli) fn build_cmd(args: BuildArgs, settings: &mut Settings, out: &
     let mut host = connect::host(conn)?;
     let pb = spinner(out);
     let verbose = tracing::enabled!(tracing::Level::INFO);
+    let started = std::time::Instant::now();
     let report = build(&mut host, &plan, &mut |line: &str| {
+        // For CI: every stage and build-log line as a progress event, before the report.
+        let elapsed_s = (started.elapsed().as_secs_f64() * 10.0).round() / 10.0;
+        out.record(&serde_json::json!({"event": "progress", "elapsed_s": elapsed_s, "text": line}));
         if verbose {
             pb.println(line);
         }

@@ -144,6 +144,16 @@ fn a_second_build_with_the_same_inputs_is_unchanged_and_builds_nothing() {
     assert_eq!(r["status"], "built");
     assert_eq!(r["key"], key.as_str());
     assert_eq!(r["model_uploaded"], false, "the device already had the same model");
+    // With --json, the stages and trtexec's log come as progress events before the report.
+    let progress: Vec<String> = json_lines(&o)
+        .into_iter()
+        .filter(|v| v["event"] == "progress")
+        .map(|v| v["text"].as_str().unwrap_or_default().to_string())
+        .collect();
+    for stage in ["reading the device's facts", "timing with trtexec (TensorRT 10.3.0)"] {
+        assert!(progress.iter().any(|t| t == stage), "no progress event {stage:?}: {progress:?}");
+    }
+    assert!(progress.iter().any(|t| t.contains("Throughput")), "trtexec's log is not streamed: {progress:?}");
     let dir = dev.kit(&format!("engines/{}", &key[..16]));
     let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("engine.json")).unwrap()).unwrap();
     assert_eq!(meta["key"], key.as_str());
