@@ -515,21 +515,31 @@ fn run_exits_for_a_restart_when_the_master_forgets_it() {
     let _one = serial();
     let mut master = Master::start();
     let mut node = master.pepper_kit_run(&["-v"]);
-    let wait_err = |text: &str, node: &mut super::rosenv::Proc| {
-        let until = Instant::now() + Duration::from_secs(30);
-        while !node.stderr().contains(text) {
-            assert!(node.child.try_wait().unwrap().is_none(), "the node exited before saying {text:?}");
-            assert!(Instant::now() < until, "no {text:?}: {}", node.stderr());
-            std::thread::sleep(Duration::from_millis(100));
-        }
-    };
-    wait_err("listening on", &mut node);
+    node.wait_for_err("listening on", Duration::from_secs(30));
     master.stop();
-    wait_err("does not answer", &mut node);
+    node.wait_for_err("does not answer", Duration::from_secs(30));
     master.launch();
     let out = node.finish(Duration::from_secs(20));
     assert!(out.exited, "the node did not notice the restarted master:\n{}", out.stderr);
     assert_eq!(out.status.code(), Some(3), "{}", out.stderr);
     assert!(out.stderr.contains("no longer knows /pepper_kit") && out.stderr.contains("hint:"), "{}", out.stderr);
     assert_eq!(out.stderr.matches("does not answer").count(), 1, "said once:\n{}", out.stderr);
+}
+
+/// SIGTERM stops the node promptly even when its master is gone (systemd stopping the service
+/// after roscore died): it does not wait on the dead master to unregister.
+#[test]
+fn run_stops_on_sigterm_while_its_master_is_gone() {
+    let _one = serial();
+    let mut master = Master::start();
+    let mut node = master.pepper_kit_run(&["-v"]);
+    node.wait_for_err("listening on", Duration::from_secs(30));
+    master.stop();
+    node.wait_for_err("does not answer", Duration::from_secs(30));
+    let asked = Instant::now();
+    node.sigterm();
+    let out = node.finish(Duration::from_secs(15));
+    assert!(out.exited, "the node did not stop on SIGTERM without its master:\n{}", out.stderr);
+    assert!(out.status.success(), "{}", out.stderr);
+    eprintln!("stopped {:.2} s after SIGTERM", asked.elapsed().as_secs_f64());
 }

@@ -176,6 +176,16 @@ impl Proc {
     }
 
     /// Waits until stdout contains `text`.
+    /// Waits until the process has said `text` on stderr, failing when it exits first.
+    pub fn wait_for_err(&mut self, text: &str, limit: Duration) {
+        let until = Instant::now() + limit;
+        while !self.stderr().contains(text) {
+            assert!(self.child.try_wait().unwrap().is_none(), "exited before saying {text:?}: {}", self.stderr());
+            assert!(Instant::now() < until, "no {text:?} within {limit:?}: {}", self.stderr());
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
     pub fn wait_for(&mut self, text: &str, limit: Duration) {
         let until = Instant::now() + limit;
         while !self.stdout().contains(text) {
