@@ -537,6 +537,7 @@ fn camera_checks(kit: &Kit) -> Vec<FitCheck> {
         ),
     ));
     out.push(saddle_on_crown(kit, &l, &mesh));
+    out.push(camera_plug_fits(kit, &l, &mount));
     out
 }
 
@@ -547,6 +548,37 @@ const PAD_CONFORM_MM: f64 = 0.25;
 /// The saddle rests on Pepper's crown (the head's data, not the saddle's design radius): under
 /// a grid over the footprint, the gap from the mesh's underside to the crown's sphere equals
 /// the pad's thickness within what the foam takes up, and never goes below zero.
+/// Both kinds of USB-C plug go into the camera with it on the mount and the mount on the head:
+/// each plug's body meets neither the mount nor Pepper's crown (the head's data, not the
+/// saddle's design).
+fn camera_plug_fits(kit: &Kit, l: &MountLayout, mount: &Manifold) -> FitCheck {
+    let h = &kit.head;
+    let [tx, tz] = h.crown_top_m.map(|v| v * 1000.0);
+    let to_mount = super::layout::mount_in_head_mm(kit).inverse();
+    let c = to_mount * nalgebra::Point3::new(tx, 0.0, tz - h.crown_radius_mm);
+    let crown = Manifold::sphere(h.crown_radius_mm, 160).translate(c.x, c.y, c.z);
+    let blocked: Vec<String> = super::layout::camera_usb_plugs(kit, l)
+        .iter()
+        .filter_map(|(name, boxes)| {
+            let body = parts::union_all(boxes.iter().map(cuboid));
+            let (m, head) = (overlap(&body, mount), overlap(&body, &crown));
+            (m + head >= TOUCH_MM3).then(|| format!("{name} (mount {m:.0} mm^3, head {head:.0} mm^3)"))
+        })
+        .collect();
+    check(
+        "camera_plug_fits",
+        blocked.is_empty(),
+        if blocked.is_empty() {
+            format!(
+                "a straight and a right-angle USB-C plug go into the camera {} mm behind its front, clear of the mount and the head",
+                kit.camera.usb_c_from_front_mm
+            )
+        } else {
+            format!("blocked USB-C plugs: {}", blocked.join(", "))
+        },
+    )
+}
+
 fn saddle_on_crown(kit: &Kit, l: &MountLayout, mesh: &TriMesh) -> FitCheck {
     let h = &kit.head;
     let [tx, tz] = h.crown_top_m.map(|v| v * 1000.0);

@@ -370,6 +370,21 @@ impl MountLayout {
     }
 }
 
+/// The camera's USB-C plugs where they sit when plugged in, in the mount frame: a straight plug
+/// out of the -y end face, and a right-angle plug (out, then its body running back along -x).
+pub fn camera_usb_plugs(kit: &Kit, l: &MountLayout) -> [(&'static str, Vec<Aabb>); 2] {
+    let cam = &kit.camera;
+    let x = l.camera.max[0] - cam.usb_c_from_front_mm;
+    let (y, z) = (l.camera.min[1], (l.camera.min[2] + l.camera.max[2]) / 2.0);
+    let [w, h, len] = cam.usb_plug_mm;
+    let straight = Aabb::new([x - w / 2.0, y - len, z - h / 2.0], [x + w / 2.0, y, z + h / 2.0]);
+    let [rw, rh, rlen] = cam.usb_right_angle_plug_mm;
+    let out = cam.usb_right_angle_out_mm;
+    let head = Aabb::new([x - rw / 2.0, y - out, z - rh / 2.0], [x + rw / 2.0, y, z + rh / 2.0]);
+    let body = Aabb::new([x + rw / 2.0 - rlen, y - out, z - rh / 2.0], [x - rw / 2.0, y - out + rw, z + rh / 2.0]);
+    [("straight", vec![straight]), ("right-angle, cable back", vec![head, body])]
+}
+
 /// The mount frame in Pepper's `Head` frame, in millimetres: the base's middle sits
 /// `saddle_min_thickness_mm + pad_thickness_mm` over the crown's top (`head.crown_top_m`),
 /// pitched down by `tilt_deg` about y.

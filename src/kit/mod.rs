@@ -135,6 +135,14 @@ pub struct Camera {
     pub tripod_from_front_mm: f64,
     /// `camera_link` relative to the tripod thread (x forward, y left, z up).
     pub camera_link_from_tripod_mm: [f64; 3],
+    /// The USB-C receptacle on the -y end face, mid-height: its centre behind the front face.
+    pub usb_c_from_front_mm: f64,
+    /// The plugs a technician may use, `[width along x, height along z, length]`: a straight
+    /// one out along -y, and a right-angle one whose body runs `length` back along -x after
+    /// `usb_right_angle_out_mm` out of the face.
+    pub usb_plug_mm: [f64; 3],
+    pub usb_right_angle_plug_mm: [f64; 3],
+    pub usb_right_angle_out_mm: f64,
     pub power_w_typical: f64,
     pub power_w_peak: f64,
 }

@@ -46,6 +46,11 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
 
     let pr = &kit.printer;
     p.positive("printer.nozzle_mm", pr.nozzle_mm);
+    let cam = &kit.camera;
+    p.positive("camera.usb_c_from_front_mm", cam.usb_c_from_front_mm);
+    p.positive_all("camera.usb_plug_mm", &cam.usb_plug_mm);
+    p.positive_all("camera.usb_right_angle_plug_mm", &cam.usb_right_angle_plug_mm);
+    p.positive("camera.usb_right_angle_out_mm", cam.usb_right_angle_out_mm);
     p.positive("printer.layer_height_mm", pr.layer_height_mm);
     p.check(pr.layer_height_mm <= 0.8 * pr.nozzle_mm, || {
         format!(

@@ -478,3 +478,15 @@ fn the_3mf_files_carry_the_print_settings_and_prusa_slicer_reads_them() {
         "3MF {from_3mf:?} vs STL {from_stl:?}"
     );
 }
+
+#[test]
+fn the_cameras_usb_c_plug_goes_in_on_the_mount_on_the_head() {
+    let checks = fit::fit_checks(&Kit::builtin());
+    let c = checks.iter().find(|c| c.name == "camera_plug_fits").unwrap();
+    assert!(c.ok && c.detail.contains("10.35 mm behind its front"), "{}", c.detail);
+    // A mount as wide as the camera (100 mm against its 90): the upright stands where the
+    // right-angle plug's body runs back; the straight plug still goes in.
+    let f = fit::fit_checks(&Kit::builtin().with_overrides(&["mount.width_mm=100.0".into()]).unwrap());
+    let c = f.iter().find(|c| c.name == "camera_plug_fits").unwrap();
+    assert!(!c.ok && c.detail.contains("right-angle") && !c.detail.contains("straight"), "{}", c.detail);
+}
