@@ -508,16 +508,22 @@ fn run_refuses_bad_ros_arguments() {
     }
 }
 
-/// A master that goes away is said once; one that comes back without knowing the node (a
-/// restarted roscore) makes the node exit with an error, for systemd to restart it.
-#[test]
-fn run_exits_for_a_restart_when_the_master_forgets_it() {
-    let _one = serial();
+/// `pepper-kit run` listening on a master that has then been stopped, once it has said so.
+fn a_node_whose_master_is_gone() -> (Master, super::rosenv::Proc) {
     let mut master = Master::start();
     let mut node = master.pepper_kit_run(&["-v"]);
     node.wait_for_err("listening on", Duration::from_secs(30));
     master.stop();
     node.wait_for_err("does not answer", Duration::from_secs(30));
+    (master, node)
+}
+
+/// A master that goes away is said once; one that comes back without knowing the node (a
+/// restarted roscore) makes the node exit with an error, for systemd to restart it.
+#[test]
+fn run_exits_for_a_restart_when_the_master_forgets_it() {
+    let _one = serial();
+    let (mut master, node) = a_node_whose_master_is_gone();
     master.launch();
     let out = node.finish(Duration::from_secs(20));
     assert!(out.exited, "the node did not notice the restarted master:\n{}", out.stderr);
@@ -531,11 +537,7 @@ fn run_exits_for_a_restart_when_the_master_forgets_it() {
 #[test]
 fn run_stops_on_sigterm_while_its_master_is_gone() {
     let _one = serial();
-    let mut master = Master::start();
-    let mut node = master.pepper_kit_run(&["-v"]);
-    node.wait_for_err("listening on", Duration::from_secs(30));
-    master.stop();
-    node.wait_for_err("does not answer", Duration::from_secs(30));
+    let (_master, node) = a_node_whose_master_is_gone();
     let asked = Instant::now();
     node.sigterm();
     let out = node.finish(Duration::from_secs(15));
