@@ -110,14 +110,8 @@ pub fn read(path: &Path, topics: &BagTopics, settling: Settling, min_interval_s:
         if frames.last().is_some_and(|f| stamp - f.stamp < min_interval_s) {
             continue;
         }
-        let gray = if img.encoding == "mono8" {
-            GrayImage::from_raw(img.width, img.height, img.data.clone())
-                .ok_or_else(|| Error::input(path, "a mono8 image with the wrong data size"))?
-        } else {
-            let rgb =
-                crate::ros::image::to_rgb(&img).map_err(|e| Error::input(path, format!("{}: {e}", topics.color)))?;
-            image::DynamicImage::ImageRgb8(rgb).to_luma8()
-        };
+        let gray =
+            crate::ros::image::to_gray(&img).map_err(|e| Error::input(path, format!("{}: {e}", topics.color)))?;
         frames.push(BagFrame { name: format!("{:06}@{stamp:.3}", frames.len()), stamp, gray, depth: None });
     }
     // Pass 3: the nearest depth image of each kept frame.

@@ -7,10 +7,11 @@
 //! ([`optical_in_camera_link`]), `T_i` the tag in the optical frame and `B` the tag in
 //! `base_link` (static): `B = H_i X C T_i` for every view.
 //!
-//! Stages, each a small module of pure functions (I/O stays in [`views`], [`output`] and the
-//! command):
+//! Stages, each a small module of pure functions (I/O stays in [`views`], [`bag_views`],
+//! [`live`], [`save`], [`output`] and the command):
 //! - [`detect`]: AprilTag 3 corners, moved from the C library's pixel convention (pixel centres
 //!   at +0.5) to the ROS/OpenCV one (centres at integers);
+//! - [`measure`]: one view's image to a measured view, the same for every source;
 //! - [`tag_pose`]: the tag in the camera from its 4 corners (homography, Gauss-Newton), the
 //!   flip check;
 //! - [`handeye`]: two closed forms for `AX = XB` (Park-Martin, Tsai-Lenz);
@@ -20,14 +21,21 @@
 //! - [`verdict`]: the errors against the nominal and pass/fail;
 //! - [`depth_check`]: the tag's distance from the pose against the depth image's plane;
 //! - [`solve`]: the whole pipeline on a set of views.
+//!
+//! The views come from a folder ([`views`]), a bag ([`bag_views`]) or a ROS master ([`live`],
+//! the head driven through the plan or moved by hand); a live session can be saved as a views
+//! folder ([`save`]).
 
 pub mod bag_views;
 pub mod depth_check;
 pub mod detect;
 pub mod handeye;
+pub mod live;
+pub mod measure;
 pub mod observability;
 pub mod output;
 pub mod refine;
+pub mod save;
 pub mod solve;
 pub mod tag_pose;
 pub mod verdict;

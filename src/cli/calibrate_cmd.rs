@@ -1,7 +1,11 @@
 //! `pepper-kit calibrate`: the head camera's pose in Pepper's `Head` frame from a static
 //! AprilTag seen while the head moves (see docs/calibration.md and [`crate::calibrate`]).
-//! Offline from a views folder (`--views DIR`) or a bag (`--bag FILE`); `--plan` prints the
-//! head poses to take.
+//! Offline from a views folder (`--views DIR`) or a bag (`--bag FILE`), or live on a ROS
+//! master (`--ros`, [`super::calibrate_live`]); `--plan` prints the head poses to take.
+//!
+//! The three sources differ only in how views are collected: each gives the same
+//! [`Measurer`] its images and head angles, and the measured views go through one
+//! [`finish`]: the solve, the depth check, the files and the report.
 
 use std::path::{Path, PathBuf};
 
@@ -9,16 +13,19 @@ use clap::Args;
 use image::{ImageBuffer, Luma};
 
 use super::Output;
+use super::calibrate_live;
 use super::kit_cmd::KitArgs;
 use super::output::write_text_atomic;
-use crate::calibrate::detect::TagDetector;
+use crate::calibrate::measure::{Measurer, size_mismatch};
 use crate::calibrate::observability;
 use crate::calibrate::solve::{self, Measured, Options, Report};
 use crate::calibrate::verdict::Tolerances;
 use crate::calibrate::views::{self, Settling, ViewsFolder};
-use crate::calibrate::{bag_views, depth_check, output};
+use crate::calibrate::{bag_views, output};
+use crate::config::Settings;
 use crate::error::{Error, Result};
 use crate::perception::camera::Intrinsics;
+use crate::ros::names::RosNames;
 
 #[derive(Debug, Args)]
 pub struct CalibrateArgs {
@@ -29,24 +36,56 @@ pub struct CalibrateArgs {
     /// A recorded ROS1 bag: colour, its camera_info, /joint_states, optionally aligned depth.
     #[arg(long, value_name = "FILE", conflicts_with = "ros")]
     pub bag: Option<PathBuf>,
-    /// The bag's colour topic.
-    #[arg(long, default_value = "/camera/color/image_raw", value_name = "TOPIC")]
-    pub color_topic: String,
-    /// The bag's colour camera_info topic.
-    #[arg(long, default_value = "/camera/color/camera_info", value_name = "TOPIC")]
-    pub info_topic: String,
-    /// The bag's aligned depth topic (16UC1, mm; optional in the bag).
-    #[arg(long, default_value = "/camera/aligned_depth_to_color/image_raw", value_name = "TOPIC")]
-    pub depth_topic: String,
-    /// The bag's joint states topic.
-    #[arg(long, default_value = "/joint_states", value_name = "TOPIC")]
-    pub joints_topic: String,
+    /// The colour topic (bag, live) [default: ros.color_topic, /camera/color/image_raw].
+    #[arg(long, value_name = "TOPIC")]
+    pub color_topic: Option<String>,
+    /// The colour camera_info topic [default: ros.color_info_topic, /camera/color/camera_info].
+    #[arg(long, value_name = "TOPIC")]
+    pub info_topic: Option<String>,
+    /// The bag's aligned depth topic (16UC1, mm; optional in the bag) [default:
+    /// ros.aligned_depth_topic, /camera/aligned_depth_to_color/image_raw].
+    #[arg(long, value_name = "TOPIC")]
+    pub depth_topic: Option<String>,
+    /// The joint states topic [default: ros.joint_states_topic, /joint_states].
+    #[arg(long, value_name = "TOPIC")]
+    pub joints_topic: Option<String>,
     /// From a bag, keep at most one settled frame per this many seconds.
     #[arg(long, default_value_t = 0.5, value_name = "S")]
     pub min_interval: f64,
-    /// Live over ROS, driving the head. Not implemented yet.
+    /// Live on a ROS master: the colour camera, its camera_info and naoqi_driver's
+    /// /joint_states; the head driven through the plan (--drive, the default) or moved by hand
+    /// (--manual).
     #[arg(long)]
     pub ros: bool,
+    /// The ROS master [default: $ROS_MASTER_URI, http://localhost:11311].
+    #[arg(long, value_name = "URI", requires = "ros")]
+    pub master: Option<String>,
+    /// Live: drive the head through the plan's poses on naoqi_driver's /joint_angles (the default).
+    #[arg(long, requires = "ros", conflicts_with = "manual")]
+    pub drive: bool,
+    /// Live: the technician moves the head by hand (stiffness off); a view whenever it has
+    /// settled at a new pose.
+    #[arg(long, requires = "ros")]
+    pub manual: bool,
+    /// Live: stop collecting after this many good views [default: the plan's pose count].
+    #[arg(long, value_name = "N", requires = "ros")]
+    pub views_needed: Option<usize>,
+    /// Live: write the views used as a views folder (re-solve it with --views DIR).
+    #[arg(long, value_name = "DIR", requires = "ros")]
+    pub save_views: Option<PathBuf>,
+    /// Live: seconds to wait for each topic's first message (and for a silent one), and, driving,
+    /// for the head to reach and settle at each pose.
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    pub timeout: f64,
+    /// Live, --drive: the head's speed, a fraction of its top speed (naoqi's `speed`, 0..1).
+    #[arg(long, default_value_t = 0.1, value_name = "F")]
+    pub speed: f64,
+    /// Live, --drive: how close to a commanded pose the head must come, degrees.
+    #[arg(long, default_value_t = 2.0, value_name = "DEG")]
+    pub reach_deg: f64,
+    /// Live, --manual: how far a new pose must be from those tried (the head's rotation), degrees.
+    #[arg(long, default_value_t = 5.0, value_name = "DEG")]
+    pub min_step_deg: f64,
     /// Print the default head pose set to take views at, and exit.
     #[arg(long)]
     pub plan: bool,
@@ -92,7 +131,7 @@ pub struct CalibrateArgs {
     pub min_tilt_deg: f64,
 }
 
-pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
+pub fn run(args: CalibrateArgs, settings: &Settings, out: &Output) -> Result<()> {
     if args.plan {
         let plan = solve::plan();
         out.record(&serde_json::json!({"plan": plan.iter().map(|(y, p)| serde_json::json!({"HeadYaw_deg": y, "HeadPitch_deg": p})).collect::<Vec<_>>()}));
@@ -102,14 +141,23 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
         }
         return Ok(());
     }
-    if args.ros {
-        return Err(Error::usage("calibrate --ros (live) is not implemented yet")
-            .with_hint("record the views (colour, camera_info, /joint_states) and run calibrate --views DIR"));
+    if args.views.is_none() && args.bag.is_none() && !args.ros {
+        return Err(Error::usage("calibrate needs --views DIR, --bag FILE or --ros (or --plan)")
+            .with_hint("see docs/calibration.md for the views folder and the live mode"));
     }
-    if args.views.is_none() && args.bag.is_none() {
-        return Err(Error::usage("calibrate needs --views DIR or --bag FILE (or --plan)")
-            .with_hint("see docs/calibration.md for the views folder"));
-    }
+    let opts = options(&args)?;
+    let mut measurer = Measurer::new(&args.tag_family, args.tag_id, opts).map_err(Error::usage)?;
+    let topics = Topics::of(&args, settings)?;
+    let collected = match (&args.views, &args.bag) {
+        (Some(dir), _) => from_folder(dir, &args, &mut measurer)?,
+        (None, Some(bag)) => from_bag(bag, &args, &topics, &mut measurer)?,
+        (None, None) => calibrate_live::collect(&args, &topics, &mut measurer, out)?,
+    };
+    finish(&args, collected, &measurer, out)
+}
+
+/// The solve's options from the command line and the kit.
+fn options(args: &CalibrateArgs) -> Result<Options> {
     let Some(tag_size) = args.tag_size else {
         return Err(Error::usage("calibrate needs --tag-size M, the edge of the tag's black square in metres")
             .with_hint("measure the printed tag with a ruler; a wrong size scales every distance"));
@@ -134,132 +182,153 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
         Some(p) => Some(views::read_pose_file(p, "base_link", "tag")?),
         None => None,
     };
-    let opts = Options {
+    Ok(Options {
         tag_size_m: tag_size,
         tolerances: Tolerances { mm: tolerance_mm, deg: tolerance_deg },
         min_tilt_deg: args.min_tilt_deg,
         fixed_tag,
         nominal,
-    };
-    let settling = Settling { window_s: args.settle_window, max_spread_rad: args.settle_deg.to_radians() };
-    let mut rejected: Vec<(String, String)> = Vec::new();
-    let input = match (&args.views, &args.bag) {
-        (Some(dir), _) => {
-            let folder = ViewsFolder::open(dir)?;
-            let intr = Intrinsics::load(&folder.camera_info)?;
-            let views = folder
-                .views
-                .iter()
-                .map(|v| InView {
-                    name: v.name.clone(),
-                    stamp: v.stamp,
-                    color: Img::File(v.color.clone()),
-                    depth: v.depth.clone().map(Depth::File),
-                })
-                .collect();
-            Input { label: dir.clone(), intr, joints: folder.joints, views }
-        }
-        (None, Some(bag)) => {
-            let topics = bag_views::BagTopics {
-                color: args.color_topic.clone(),
-                camera_info: args.info_topic.clone(),
-                depth: args.depth_topic.clone(),
-                joints: args.joints_topic.clone(),
-            };
-            let b = bag_views::read(bag, &topics, settling, args.min_interval)?;
-            if b.unsettled > 0 {
-                rejected.push((
-                    format!("{} colour frames", b.unsettled),
-                    "the head was moving (or no joint samples around them)".to_string(),
-                ));
-            }
-            let views = b
-                .frames
-                .into_iter()
-                .map(|f| InView {
-                    name: f.name,
-                    stamp: f.stamp,
-                    color: Img::Mem(f.gray),
-                    depth: f.depth.map(Depth::Mem),
-                })
-                .collect();
-            Input { label: bag.clone(), intr: b.intrinsics, joints: b.joints, views }
-        }
-        (None, None) => unreachable!("checked above"),
-    };
-    let (dir, intr) = (input.label.clone(), input.intr);
-    let mut detector = TagDetector::new(&args.tag_family).map_err(|e| {
-        Error::usage(e).with_hint(format!("--tag-family is one of {}", crate::calibrate::detect::FAMILIES.join(", ")))
-    })?;
+    })
+}
 
-    let mut tag_id = args.tag_id;
-    let mut used: Vec<Measured> = Vec::new();
-    let mut seen_any_tag = false;
-    let mut seen_ids = std::collections::BTreeSet::new();
-    let n_views = input.views.len();
-    for v in input.views {
-        let joints = match views::settle(&input.joints, v.stamp, settling) {
+pub(super) fn settling(args: &CalibrateArgs) -> Settling {
+    Settling { window_s: args.settle_window, max_spread_rad: args.settle_deg.to_radians() }
+}
+
+/// The input topics: the flags, or the runtime's `[ros]` names resolved as `run` resolves
+/// them (ROS_NAMESPACE applies to the relative ones).
+pub(super) struct Topics {
+    pub color: String,
+    pub camera_info: String,
+    pub depth: String,
+    pub joints: String,
+    pub names: RosNames,
+}
+
+impl Topics {
+    fn of(args: &CalibrateArgs, settings: &Settings) -> Result<Self> {
+        let r = &settings.ros;
+        let names = RosNames::from_args(
+            &[],
+            std::env::var("ROS_NAMESPACE").ok().as_deref(),
+            &format!("{}_calibrate", r.node_name),
+        )?;
+        let pick = |flag: &Option<String>, setting: &str| -> Result<String> {
+            let name = flag.clone().unwrap_or_else(|| names.resolve(setting));
+            if !crate::ros::names::is_legal(&name) {
+                return Err(Error::usage(format!("{name:?} is not a legal ROS topic name")));
+            }
+            Ok(name)
+        };
+        Ok(Topics {
+            color: pick(&args.color_topic, &r.color_topic)?,
+            camera_info: pick(&args.info_topic, &r.color_info_topic)?,
+            depth: pick(&args.depth_topic, &r.aligned_depth_topic)?,
+            joints: pick(&args.joints_topic, &r.joint_states_topic)?,
+            names,
+        })
+    }
+}
+
+/// The measured views of one source, and what was not used.
+pub(super) struct Collected {
+    /// The source, naming it in errors: a folder, a bag, the master's URI.
+    pub label: PathBuf,
+    pub intr: Intrinsics,
+    pub used: Vec<Measured>,
+    pub rejected: Vec<(String, String)>,
+    /// The candidate views (images of a folder, settled frames of a bag, live views and poses).
+    pub views: usize,
+    /// The images looked at for a tag.
+    pub images: usize,
+}
+
+fn read_image(p: &Path) -> Result<image::GrayImage> {
+    Ok(image::open(p).map_err(|e| Error::input(p, format!("cannot read the image: {e}")))?.to_luma8())
+}
+
+fn from_folder(dir: &Path, args: &CalibrateArgs, m: &mut Measurer) -> Result<Collected> {
+    let folder = ViewsFolder::open(dir)?;
+    let intr = Intrinsics::load(&folder.camera_info)?;
+    let views = folder.views.len();
+    let mut c = Collected { label: dir.to_path_buf(), intr, used: Vec::new(), rejected: Vec::new(), views, images: 0 };
+    for v in &folder.views {
+        let joints = match views::settle(&folder.joints, v.stamp, settling(args)) {
             Ok(j) => j,
             Err(why) => {
-                rejected.push((v.name.clone(), why));
+                c.rejected.push((v.name.clone(), why));
                 continue;
             }
         };
-        let (img, img_path) = match v.color {
-            Img::File(p) => {
-                (image::open(&p).map_err(|e| Error::input(&p, format!("cannot read the image: {e}")))?.to_luma8(), p)
-            }
-            Img::Mem(g) => (g, dir.clone()),
-        };
-        if img.dimensions() != (intr.width, intr.height) {
-            return Err(Error::input(
-                &img_path,
-                format!(
-                    "image {}: {}x{} but camera_info says {}x{}",
-                    v.name,
-                    img.width(),
-                    img.height(),
-                    intr.width,
-                    intr.height
-                ),
-            )
-            .with_hint("use the camera_info of the colour stream the images came from"));
-        }
-        let dets = detector.detect(&img);
-        seen_any_tag |= !dets.is_empty();
-        seen_ids.extend(dets.iter().map(|d| d.id));
-        let want = *tag_id.get_or_insert_with(|| dets.first().map(|d| d.id).unwrap_or(usize::MAX));
-        if want == usize::MAX {
-            tag_id = None;
-        }
-        let Some(det) = dets.iter().find(|d| d.id == want) else {
-            rejected.push((v.name.clone(), format!("no {} tag{} found", args.tag_family, id_text(tag_id))));
-            continue;
-        };
-        let mut m = match solve::measure_view(&v.name, joints, det, &intr, &opts) {
-            Ok(m) => m,
-            Err(why) => {
-                rejected.push((v.name.clone(), why));
-                continue;
-            }
-        };
-        if let Some(d) = v.depth {
-            let depth = match d {
-                Depth::File(p) => read_depth(&p)?,
-                Depth::Mem(d) => d,
-            };
-            m.depth_points = Some(depth_check::points_in_quad(&depth, &intr, &m.corners_px, 0.8, 0.001));
-        }
-        used.push(m);
+        let img = read_image(&v.color)?;
+        let depth = v.depth.as_deref().map(read_depth).transpose()?;
+        measure_into(&mut c, m, &v.name, joints, &img, depth.as_ref(), &v.color)?;
     }
-    if !seen_any_tag {
-        return Err(Error::input(&dir, format!("no {} tag found in any of the {} images", args.tag_family, n_views))
+    Ok(c)
+}
+
+fn from_bag(bag: &Path, args: &CalibrateArgs, topics: &Topics, m: &mut Measurer) -> Result<Collected> {
+    let t = bag_views::BagTopics {
+        color: topics.color.clone(),
+        camera_info: topics.camera_info.clone(),
+        depth: topics.depth.clone(),
+        joints: topics.joints.clone(),
+    };
+    let b = bag_views::read(bag, &t, settling(args), args.min_interval)?;
+    let views = b.frames.len();
+    let (label, intr) = (bag.to_path_buf(), b.intrinsics);
+    let mut c = Collected { label, intr, used: Vec::new(), rejected: Vec::new(), views, images: 0 };
+    if b.unsettled > 0 {
+        c.rejected.push((
+            format!("{} colour frames", b.unsettled),
+            "the head was moving (or no joint samples around them)".to_string(),
+        ));
+    }
+    for f in b.frames {
+        match views::settle(&b.joints, f.stamp, settling(args)) {
+            Ok(joints) => measure_into(&mut c, m, &f.name, joints, &f.gray, f.depth.as_ref(), bag)?,
+            Err(why) => c.rejected.push((f.name, why)),
+        }
+    }
+    Ok(c)
+}
+
+/// Measures one offline view into `c`; an image of the wrong size is an error naming `path`.
+fn measure_into(
+    c: &mut Collected,
+    m: &mut Measurer,
+    name: &str,
+    joints: crate::perception::head::HeadJoints,
+    img: &image::GrayImage,
+    depth: Option<&crate::calibrate::measure::DepthMm>,
+    path: &Path,
+) -> Result<()> {
+    if let Some(why) = size_mismatch(img, &c.intr) {
+        return Err(Error::input(path, format!("image {name}: {why}"))
+            .with_hint("use the camera_info of the colour stream the images came from"));
+    }
+    c.images += 1;
+    match m.measure(name, joints, img, depth, &c.intr) {
+        Ok(v) => c.used.push(v),
+        Err(why) => c.rejected.push((name.to_string(), why)),
+    }
+    Ok(())
+}
+
+/// Everything after the views are collected, the same for every source: the solve, the
+/// depth check, the files, the report and `--check`.
+fn finish(args: &CalibrateArgs, c: Collected, m: &Measurer, out: &Output) -> Result<()> {
+    let (dir, intr, rejected, n_views) = (&c.label, c.intr, &c.rejected, c.views);
+    let opts = m.options();
+    let tag_size = opts.tag_size_m;
+    if !m.seen_any_tag() && c.images > 0 {
+        return Err(Error::input(dir, format!("no {} tag found in any of the {} images", m.family(), c.images))
             .with_hint(
                 "check --tag-family, that the tag is in view, lit evenly and sharp, and printed with its white border",
             ));
     }
-    let reasons = summarise_rejections(&rejected);
-    let report = solve::solve(&used, (intr.fx as f64, intr.fy as f64), &opts).map_err(|d| {
+    let reasons = summarise_rejections(rejected);
+    let report = solve::solve(&c.used, (intr.fx as f64, intr.fy as f64), opts).map_err(|d| {
         let mut msg = d.to_string();
         if !rejected.is_empty() {
             msg.push_str(&format!(" ({} of {n_views} views rejected: {reasons})", rejected.len()));
@@ -271,7 +340,7 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
             }
             _ => observability::HINT.to_string(),
         };
-        Error::input(&dir, msg).with_hint(hint)
+        Error::input(dir, msg).with_hint(hint)
     })?;
     if let Some(d) = &report.depth
         && !d.pass
@@ -296,8 +365,8 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
         format!(
             "from {} views of {} id {} ({} m); corner RMS {:.3} px; 1-sigma {:.2} mm / {:.3} deg",
             report.views_used,
-            args.tag_family,
-            tag_id.unwrap_or(0),
+            m.family(),
+            m.tag_id().unwrap_or(0),
             tag_size,
             report.residuals.rms_px,
             max3(&report.sigma.translation_mm),
@@ -318,40 +387,11 @@ pub fn run(args: CalibrateArgs, out: &Output) -> Result<()> {
     for (path, text) in &files {
         write_text_atomic(path, text)?;
     }
-    print_report(&report, &rejected, tag_id, &files.iter().map(|f| f.0.clone()).collect::<Vec<_>>(), out);
+    print_report(&report, rejected, m.tag_id(), &files.iter().map(|f| f.0.clone()).collect::<Vec<_>>(), out);
     if args.check && !v.pass {
         return Err(Error::CheckFailed(format!("the camera mount is out of tolerance: {}", v.findings.join("; "))));
     }
     Ok(())
-}
-
-enum Img {
-    File(PathBuf),
-    Mem(image::GrayImage),
-}
-
-enum Depth {
-    File(PathBuf),
-    Mem(ImageBuffer<Luma<u16>, Vec<u16>>),
-}
-
-struct InView {
-    name: String,
-    stamp: f64,
-    color: Img,
-    depth: Option<Depth>,
-}
-
-/// The views of a folder or a bag, before detection.
-struct Input {
-    label: PathBuf,
-    intr: Intrinsics,
-    joints: Vec<views::JointSample>,
-    views: Vec<InView>,
-}
-
-fn id_text(id: Option<usize>) -> String {
-    id.map(|i| format!(" with id {i}")).unwrap_or_default()
 }
 
 fn max3(v: &[f64; 3]) -> f64 {

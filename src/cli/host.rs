@@ -17,6 +17,8 @@ mod bom_cmd;
 mod cad_cmd;
 #[path = "calibrate_cmd.rs"]
 mod calibrate_cmd;
+#[path = "calibrate_live.rs"]
+mod calibrate_live;
 #[path = "connect.rs"]
 pub(super) mod connect;
 #[path = "deploy_cmd.rs"]
@@ -69,7 +71,7 @@ pub fn run(cmd: HostCommands, settings: &Settings, out: &Output) -> Result<()> {
         HostCommands::Bom(args) => bom_cmd::run(args, out),
         HostCommands::Cad(cmd) => cad_cmd::run(cmd, out),
         HostCommands::Battery(cmd) => battery_cmd::run(cmd, settings, out),
-        HostCommands::Calibrate(args) => calibrate_cmd::run(args, out),
+        HostCommands::Calibrate(args) => calibrate_cmd::run(args, settings, out),
         HostCommands::Flash(cmd) => flash_cmd::run(cmd, settings, out),
         HostCommands::Facts(args) => facts_cmd::run(args, settings, out),
         HostCommands::Provision(args) => provision_cmd::run(args, settings, out),

@@ -1,4 +1,4 @@
-//! From ROS messages to the perception stages' types: `sensor_msgs/Image` to an RGB image
+//! From ROS messages to the perception stages' types: `sensor_msgs/Image` to an RGB (or grey) image
 //! (`rgb8`, `bgr8`, `rgba8`, `bgra8`, `mono8`) or a depth image (`16UC1`/`mono16`, integer
 //! units times the depth scale, millimetres on a RealSense; `32FC1`, metres), checked against
 //! its own `step`, size and endianness; `CameraInfo` to [`Intrinsics`]; and the RealSense
@@ -7,7 +7,7 @@
 //! The two depth encodings differ by a factor of 1000 when mixed up, a bug another HRI node
 //! shipped: here each is read by its encoding, never guessed.
 
-use image::RgbImage;
+use image::{GrayImage, RgbImage};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 use super::msgs::{realsense2_camera, sensor_msgs, std_msgs};
@@ -62,6 +62,18 @@ pub fn to_rgb(msg: &sensor_msgs::Image) -> Result<RgbImage, String> {
         }
     }
     Ok(RgbImage::from_raw(msg.width, msg.height, out).expect("the buffer has width x height pixels"))
+}
+
+/// A colour image message as grey (`mono8` as it is, colour by its luma).
+pub fn to_gray(msg: &sensor_msgs::Image) -> Result<GrayImage, String> {
+    if matches!(msg.encoding.as_str(), "mono8" | "8UC1") {
+        let mut out = Vec::with_capacity(msg.width as usize * msg.height as usize);
+        for row in rows(msg, 1)? {
+            out.extend_from_slice(row);
+        }
+        return Ok(GrayImage::from_raw(msg.width, msg.height, out).expect("the buffer has width x height pixels"));
+    }
+    Ok(image::DynamicImage::ImageRgb8(to_rgb(msg)?).to_luma8())
 }
 
 /// A depth image message; `scale` is metres per unit of integer depth.

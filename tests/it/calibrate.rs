@@ -17,23 +17,23 @@ use rand_distr::{Distribution, Normal};
 use crate::common;
 
 // The camera: ROS camera_info convention, pixel (i, j)'s centre at (i, j).
-const W: u32 = 1280;
-const H: u32 = 720;
-const FX: f64 = 910.0;
-const FY: f64 = 908.0;
-const CX: f64 = 640.5;
-const CY: f64 = 360.25;
-const TAG_SIZE: f64 = 0.16;
+pub(super) const W: u32 = 1280;
+pub(super) const H: u32 = 720;
+pub(super) const FX: f64 = 910.0;
+pub(super) const FY: f64 = 908.0;
+pub(super) const CX: f64 = 640.5;
+pub(super) const CY: f64 = 360.25;
+pub(super) const TAG_SIZE: f64 = 0.16;
 /// Half the white board's edge around the tag, metres.
 const BOARD_HALF: f64 = 0.15;
 
-fn rot(axis: Vector3<f64>, deg: f64) -> UnitQuaternion<f64> {
+pub(super) fn rot(axis: Vector3<f64>, deg: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), deg.to_radians())
 }
 
 /// Pepper's Head in base_link (pepper_description: HeadYaw about z at (-0.038, 0, 0.1699) m,
 /// then HeadPitch about y at the same point).
-fn head(yaw_deg: f64, pitch_deg: f64) -> Isometry3<f64> {
+pub(super) fn head(yaw_deg: f64, pitch_deg: f64) -> Isometry3<f64> {
     Isometry3::from_parts(
         Translation3::new(-0.038, 0.0, 0.1699),
         rot(Vector3::z(), yaw_deg) * rot(Vector3::y(), pitch_deg),
@@ -43,7 +43,7 @@ fn head(yaw_deg: f64, pitch_deg: f64) -> Isometry3<f64> {
 /// The colour optical frame in camera_link: optical x = -y_link, optical y = -z_link, optical
 /// z = x_link, its origin 15 mm left of camera_link (realsense2_description's
 /// `d435_cam_depth_to_color_offset`).
-fn optical_in_link() -> Isometry3<f64> {
+pub(super) fn optical_in_link() -> Isometry3<f64> {
     let m = Matrix3::from_columns(&[-Vector3::y(), -Vector3::z(), Vector3::x()]);
     Isometry3::from_parts(
         Translation3::new(0.0, 0.015, 0.0),
@@ -53,7 +53,7 @@ fn optical_in_link() -> Isometry3<f64> {
 
 /// The CAD nominal of the test kit: 65 mm ahead of and 115 mm above the head joints, looking
 /// 8 degrees down.
-fn nominal() -> Isometry3<f64> {
+pub(super) fn nominal() -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::new(0.065, 0.0, 0.115), rot(Vector3::y(), 8.0))
 }
 
@@ -74,14 +74,14 @@ fn tag_bitmap(id: i32) -> Vec<Vec<u8>> {
 
 /// A scene: the true camera_link in Head, the tag in base_link, the tag's id.
 #[derive(Clone)]
-struct Scene {
+pub(super) struct Scene {
     x_true: Isometry3<f64>,
     tag_in_base: Isometry3<f64>,
     bitmap: Option<Vec<Vec<u8>>>,
 }
 
 impl Scene {
-    fn new(x_true: Isometry3<f64>) -> Self {
+    pub(super) fn new(x_true: Isometry3<f64>) -> Self {
         // 1.3 m along the nominal optical axis, turned 30 deg about the vertical and tilted
         // 15 deg back (never face-on); tag axes like the optical frame's (z away from the robot).
         let cam = head(0.0, 0.0) * nominal();
@@ -95,7 +95,7 @@ impl Scene {
     }
 
     /// The tag in the optical frame at these head angles.
-    fn tag_in_optical(&self, yaw: f64, pitch: f64) -> Isometry3<f64> {
+    pub(super) fn tag_in_optical(&self, yaw: f64, pitch: f64) -> Isometry3<f64> {
         (head(yaw, pitch) * self.x_true * optical_in_link()).inverse() * self.tag_in_base
     }
 
@@ -136,7 +136,7 @@ impl Scene {
     }
 
     /// The colour (grey) and depth images at these head angles.
-    fn render(&self, yaw: f64, pitch: f64, rng: &mut StdRng) -> (GrayImage, ImageBuffer<Luma<u16>, Vec<u16>>) {
+    pub(super) fn render(&self, yaw: f64, pitch: f64, rng: &mut StdRng) -> (GrayImage, ImageBuffer<Luma<u16>, Vec<u16>>) {
         let t = self.tag_in_optical(yaw, pitch);
         let (w, h) = (W as usize, H as usize);
         let mut img = vec![0.0f64; w * h];
@@ -209,9 +209,9 @@ impl Scene {
 
 /// One view to write: head angles (degrees) and whether the head is moving at the image.
 #[derive(Clone, Copy)]
-struct Pose {
-    yaw: f64,
-    pitch: f64,
+pub(super) struct Pose {
+    pub(super) yaw: f64,
+    pub(super) pitch: f64,
     moving: bool,
 }
 
@@ -220,7 +220,7 @@ fn poses(list: &[(f64, f64)]) -> Vec<Pose> {
 }
 
 /// 25 poses mixing yaw -24..24 and pitch -14..14 degrees (written here, not the command's plan).
-fn grid() -> Vec<Pose> {
+pub(super) fn grid() -> Vec<Pose> {
     let mut out = Vec::new();
     for yaw in [-24.0, -12.0, 0.0, 12.0, 24.0] {
         for pitch in [-14.0, -7.0, 0.0, 7.0, 14.0] {
@@ -230,7 +230,7 @@ fn grid() -> Vec<Pose> {
     out
 }
 
-fn write_pose(path: &Path, parent: &str, child: &str, p: &Isometry3<f64>) {
+pub(super) fn write_pose(path: &Path, parent: &str, child: &str, p: &Isometry3<f64>) {
     let t = p.translation.vector;
     let q = p.rotation.into_inner();
     std::fs::write(
@@ -301,7 +301,7 @@ fn calibrate(dir: &Path, extra: &[&str]) -> std::process::Output {
     common::run_in(dir, &args)
 }
 
-fn pose_of(v: &serde_json::Value) -> Isometry3<f64> {
+pub(super) fn pose_of(v: &serde_json::Value) -> Isometry3<f64> {
     let t: Vec<f64> = v["translation_m"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     let q: Vec<f64> = v["quaternion_wxyz"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     Isometry3::from_parts(
@@ -310,12 +310,12 @@ fn pose_of(v: &serde_json::Value) -> Isometry3<f64> {
     )
 }
 
-fn err(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
+pub(super) fn err(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
     ((a.translation.vector - b.translation.vector).norm() * 1000.0, a.rotation.angle_to(&b.rotation).to_degrees())
 }
 
 /// A mount within print tolerance of the nominal: 3.5 mm and 0.87 deg off.
-fn printed_mount() -> Isometry3<f64> {
+pub(super) fn printed_mount() -> Isometry3<f64> {
     let n = nominal();
     Isometry3::from_parts(
         Translation3::from(n.translation.vector + Vector3::new(0.0025, -0.0015, 0.0020)),
@@ -637,4 +637,43 @@ fn calibrate_reads_a_bag() {
     eprintln!("bag: {mm:.3} mm {deg:.4} deg off the truth");
     assert!(mm < 1.0 && deg < 0.1, "{mm} mm {deg} deg: {r}");
     assert_eq!(r["depth"]["views"], views.len(), "{r}");
+}
+
+/// Single-view mode (`--tag-in-base`): one view of a tag whose pose in base_link is known
+/// (0.45 m ahead of the camera, turned 30 degrees and tilted 15), the head still. The print-
+/// tolerance mount is measured and passes `--check`; a mount bent 5 degrees fails it, naming the
+/// axis and the amount.
+#[test]
+fn single_view_mode_checks_the_mount_against_a_tag_at_a_known_pose() {
+    let near_tag = {
+        let centre = head(0.0, 0.0) * nominal() * Point3::new(0.45, 0.0, 0.0);
+        let r = rot(Vector3::z(), 30.0) * optical_in_link().rotation * rot(Vector3::x(), 15.0);
+        Isometry3::from_parts(Translation3::from(centre.coords), r)
+    };
+    let bent = nominal() * rot(Vector3::y(), 5.0);
+    for (name, truth, code) in [("print tolerance", printed_mount(), 0), ("bent", bent, 1)] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut scene = Scene::new(truth);
+        scene.tag_in_base = near_tag;
+        write_views(&dir.path().join("views"), &scene, &poses(&[(4.0, -3.0)]), 8);
+        let tag_file = dir.path().join("tag.yaml");
+        write_pose(&tag_file, "base_link", "tag", &near_tag);
+        let o = calibrate(dir.path(), &["--tag-in-base", tag_file.to_str().unwrap(), "--check", "--json"]);
+        let e = common::stderr(&o);
+        assert_eq!(common::code(&o), code, "{name}: {e}\n{}", common::stdout(&o));
+        let r = &common::json_lines(&o)[0];
+        assert_eq!(r["mode"], "single-view (tag pose known)", "{name}: {r}");
+        assert_eq!(r["views_used"], 1, "{name}: {r}");
+        let (mm, deg) = err(&pose_of(&r["estimate"]), &truth);
+        eprintln!("single view, {name} mount: {mm:.3} mm {deg:.4} deg off the truth");
+        assert!(mm < 1.0 && deg < 0.1, "{name}: {mm} mm {deg} deg: {r}");
+        if code == 0 {
+            assert_eq!(r["verdict"]["pass"], true, "{name}: {r}");
+        } else {
+            assert!(e.contains("out of tolerance") && e.contains("pitch"), "{name}: {e}");
+            let amount: f64 =
+                e.split("pitch (tilt up/down): ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+            assert!((amount - 5.0).abs() < 0.2, "{name}: {amount}: {e}");
+        }
+    }
 }
