@@ -25,7 +25,8 @@ pub struct Measurer {
 impl Measurer {
     /// A measurer of `family` tags; `tag_id` is the tag to use (default: the first one seen).
     pub fn new(family: &str, tag_id: Option<usize>, opts: Options) -> Result<Self, String> {
-        let detector = TagDetector::new(family).map_err(|e| format!("{e}; --tag-family is one of {}", FAMILIES.join(", ")))?;
+        let detector =
+            TagDetector::new(family).map_err(|e| format!("{e}; --tag-family is one of {}", FAMILIES.join(", ")))?;
         Ok(Measurer { detector, family: family.to_string(), tag_id, seen_any_tag: false, opts })
     }
 
@@ -76,7 +77,6 @@ impl Measurer {
 
 /// Why an image cannot be measured with these intrinsics: its size is not theirs.
 pub fn size_mismatch(gray: &GrayImage, intr: &Intrinsics) -> Option<String> {
-    (gray.dimensions() != (intr.width, intr.height)).then(|| {
-        format!("{}x{} but camera_info says {}x{}", gray.width(), gray.height(), intr.width, intr.height)
-    })
+    (gray.dimensions() != (intr.width, intr.height))
+        .then(|| format!("{}x{} but camera_info says {}x{}", gray.width(), gray.height(), intr.width, intr.height))
 }

@@ -346,7 +346,7 @@ fn finish(args: &CalibrateArgs, c: Collected, m: &Measurer, out: &Output) -> Res
         && !d.pass
     {
         return Err(Error::input(
-            &dir,
+            dir,
             format!(
                 "depth check failed: the depth image puts the tag at {:.3} x the distance its pose gives ({:+.0} mm): with --tag-size {tag_size} the tag would have to be {:.4} m",
                 d.ratio, d.error_mm, d.implied_tag_size_m

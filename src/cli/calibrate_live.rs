@@ -76,9 +76,8 @@ impl Progress {
                     _ => self.say(m),
                 }
             }
-            Event::PoseSkipped { index, yaw_deg, pitch_deg, reason } => {
-                self.say(format!("skipped pose {index} (HeadYaw {yaw_deg:+.1}, HeadPitch {pitch_deg:+.1} deg): {reason}"))
-            }
+            Event::PoseSkipped { index, yaw_deg, pitch_deg, reason } => self
+                .say(format!("skipped pose {index} (HeadYaw {yaw_deg:+.1}, HeadPitch {pitch_deg:+.1} deg): {reason}")),
             Event::View { name, yaw_deg, pitch_deg, used, reason, good, needed } => {
                 if let Progress::Bar(pb) = self {
                     pb.set_position(*good as u64);
@@ -139,7 +138,8 @@ pub(super) fn collect(
     if let Some(dir) = &args.save_views {
         save::check_target(dir)?;
     }
-    for (flag, v) in [("--timeout", args.timeout), ("--reach-deg", args.reach_deg), ("--min-step-deg", args.min_step_deg)]
+    for (flag, v) in
+        [("--timeout", args.timeout), ("--reach-deg", args.reach_deg), ("--min-step-deg", args.min_step_deg)]
     {
         if !(v.is_finite() && v > 0.0) {
             return Err(Error::usage(format!("{flag} {v} must be a positive number")));
@@ -188,7 +188,9 @@ pub(super) fn collect(
             format!("interrupted with {} of {needed} good views", c.used.len()),
         )
         .with_hint(match &args.save_views {
-            Some(d) => format!("the views so far are in {}: `calibrate --views {}` solves them", d.display(), d.display()),
+            Some(d) => {
+                format!("the views so far are in {}: `calibrate --views {}` solves them", d.display(), d.display())
+            }
             None => "run again (with --save-views DIR to keep the views of an interrupted session)".to_string(),
         }));
     }

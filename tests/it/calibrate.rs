@@ -136,7 +136,12 @@ impl Scene {
     }
 
     /// The colour (grey) and depth images at these head angles.
-    pub(super) fn render(&self, yaw: f64, pitch: f64, rng: &mut StdRng) -> (GrayImage, ImageBuffer<Luma<u16>, Vec<u16>>) {
+    pub(super) fn render(
+        &self,
+        yaw: f64,
+        pitch: f64,
+        rng: &mut StdRng,
+    ) -> (GrayImage, ImageBuffer<Luma<u16>, Vec<u16>>) {
         let t = self.tag_in_optical(yaw, pitch);
         let (w, h) = (W as usize, H as usize);
         let mut img = vec![0.0f64; w * h];

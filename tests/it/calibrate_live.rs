@@ -69,11 +69,11 @@ fn assert_no_moving_views(saved: &Path, sim_log: &str) {
     let moving = moving_stamps(sim_log);
     assert!(!moving.is_empty(), "the simulator moved its head while imaging");
     for s in saved_stamps(saved) {
+        assert!(moving.iter().all(|m| (m - s).abs() > 1e-6), "view stamped {s} is an image taken while the head moved");
         assert!(
-            moving.iter().all(|m| (m - s).abs() > 1e-6),
-            "view stamped {s} is an image taken while the head moved"
+            sim_log.contains(&format!("sim: image {s:?} still")),
+            "view stamped {s} is not an image the simulator took"
         );
-        assert!(sim_log.contains(&format!("sim: image {s:?} still")), "view stamped {s} is not an image the simulator took");
     }
 }
 
@@ -108,8 +108,8 @@ fn live_drive_recovers_the_mount_and_its_saved_views_solve_again_offline() {
     let dir = tempfile::tempdir().unwrap();
     let saved = dir.path().join("saved");
     let t0 = std::time::Instant::now();
-    let f = calibrate_ros(&master, dir.path(), &["--save-views", saved.to_str().unwrap()])
-        .finish(Duration::from_secs(900));
+    let f =
+        calibrate_ros(&master, dir.path(), &["--save-views", saved.to_str().unwrap()]).finish(Duration::from_secs(900));
     let secs = t0.elapsed().as_secs_f64();
     let commands = sim.commands();
     let complaints = sim.complaints();
@@ -124,7 +124,8 @@ fn live_drive_recovers_the_mount_and_its_saved_views_solve_again_offline() {
         "live --drive: {mm:.3} mm {deg:.4} deg off the truth; {} views used of {} measured, {} poses commanded, {commands} commands; rms {} px; {secs:.0} s",
         r["views_used"],
         views.len(),
-        poses.len()
+        poses.len(),
+        r["residuals"]["rms_px"]
     );
     assert!(mm < 1.0 && deg < 0.1, "{mm} mm {deg} deg: {r}");
     // One view per pose of the plan, progress counting up to it.
@@ -196,7 +197,10 @@ fn live_manual_collects_a_view_at_each_pose_the_head_is_held_at() {
     let (r, events) = report_and_events(&f);
     let (mm, deg) = err(&pose_of(&r["estimate"]), &truth);
     let measured = events.iter().filter(|e| e["event"] == "view").count();
-    eprintln!("live --manual: {mm:.3} mm {deg:.4} deg off the truth; {} views used, {measured} measured", r["views_used"]);
+    eprintln!(
+        "live --manual: {mm:.3} mm {deg:.4} deg off the truth; {} views used, {measured} measured",
+        r["views_used"]
+    );
     assert!(mm < 1.0 && deg < 0.1, "{mm} mm {deg} deg: {r}");
     assert_eq!(r["views_used"], n, "{r}");
     assert_eq!(commands, 0, "--manual must not command the head");
@@ -240,7 +244,8 @@ fn a_missing_master_or_topic_is_named() {
     assert!(e.contains(&nobody) && e.contains("does not answer") && e.contains("hint:"), "{e}");
 
     let master = Master::start();
-    let cases: [(&str, fn(&mut SimConfig)); 3] = [
+    type Off = fn(&mut SimConfig);
+    let cases: [(&str, Off); 3] = [
         ("/camera/color/image_raw", |c| c.images = false),
         ("/camera/color/camera_info", |c| c.camera_info = false),
         ("/joint_states", |c| c.joint_states = false),
@@ -270,7 +275,8 @@ fn sigint_stops_a_live_session_keeping_its_views() {
     let _g = serial();
     let master = Master::start();
     let poses = vec![(-20.0, -10.0), (0.0, 10.0), (20.0, -5.0), (10.0, 12.0)];
-    let sim = Sim::start(&master, &SimConfig::new(Behaviour::Script { poses, dwell_s: 1.5, speed: 0.5 }, &printed_mount()));
+    let sim =
+        Sim::start(&master, &SimConfig::new(Behaviour::Script { poses, dwell_s: 1.5, speed: 0.5 }, &printed_mount()));
     let dir = tempfile::tempdir().unwrap();
     let saved = dir.path().join("saved");
     let mut p = calibrate_ros(&master, dir.path(), &["--manual", "--save-views", saved.to_str().unwrap()]);

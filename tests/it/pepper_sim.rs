@@ -122,10 +122,13 @@ impl Sim {
     /// Starts the simulator against `master`.
     pub fn start(master: &Master, cfg: &SimConfig) -> Sim {
         let mut cmd = Command::new(std::env::current_exe().unwrap());
-        master
-            .env(&mut cmd)
-            .env("PEPPER_SIM", serde_json::to_string(cfg).unwrap())
-            .args(["pepper_sim::pepper_sim_process", "--exact", "--ignored", "--nocapture", "--test-threads=1"]);
+        master.env(&mut cmd).env("PEPPER_SIM", serde_json::to_string(cfg).unwrap()).args([
+            "pepper_sim::pepper_sim_process",
+            "--exact",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ]);
         let mut proc = Proc::spawn(cmd, master.home.path(), "pepper-sim");
         proc.wait_for("sim: ready", Duration::from_secs(60));
         Sim { proc: Some(proc) }
@@ -308,7 +311,7 @@ fn render_loop(
         } else {
             let (g1, _) = scene.render(deg(b).0, deg(b).1, &mut rng);
             image::GrayImage::from_fn(W, H, |x, y| {
-                image::Luma([((g0.get_pixel(x, y).0[0] as u16 + g1.get_pixel(x, y).0[0] as u16 + 1) / 2) as u8])
+                image::Luma([(g0.get_pixel(x, y).0[0] as u16 + g1.get_pixel(x, y).0[0] as u16).div_ceil(2) as u8])
             })
         };
         // A warm tint, so that the channel order matters.
@@ -359,7 +362,10 @@ async fn node(cfg: SimConfig, stop: Arc<AtomicBool>) {
         tokio::spawn(async move {
             while let Some(m) = commands.next().await {
                 let Ok(m) = m else { continue };
-                println!("sim: command {:?} {:?} speed {} relative {}", m.joint_names, m.joint_angles, m.speed, m.relative);
+                println!(
+                    "sim: command {:?} {:?} speed {} relative {}",
+                    m.joint_names, m.joint_angles, m.speed, m.relative
+                );
                 match check(&m) {
                     Err(e) => println!("sim: complaint: {e}"),
                     Ok(()) if matches!(behaviour, Behaviour::Obey) => execute(&mut head.lock().unwrap(), &m),

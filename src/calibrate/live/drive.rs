@@ -15,7 +15,9 @@ use roslibrust::ros1::{NodeHandle, Publisher};
 
 use super::{Collector, Event, near, pose_text};
 use crate::error::{Error, Result};
-use crate::perception::head::{HEAD_PITCH_JOINT, HEAD_PITCH_LIMITS_RAD, HEAD_YAW_JOINT, HEAD_YAW_LIMIT_RAD, HeadJoints};
+use crate::perception::head::{
+    HEAD_PITCH_JOINT, HEAD_PITCH_LIMITS_RAD, HEAD_YAW_JOINT, HEAD_YAW_LIMIT_RAD, HeadJoints,
+};
 use crate::ros::msgs::{naoqi_bridge_msgs::JointAnglesWithSpeed, std_msgs};
 
 /// Targets stay this far inside the joints' stops, radians (1 degree).
@@ -50,7 +52,10 @@ pub fn command(target: HeadJoints, speed: f64) -> JointAnglesWithSpeed {
     JointAnglesWithSpeed {
         header: std_msgs::Header {
             seq: 0,
-            stamp: roslibrust::codegen::integral_types::Time { secs: now.as_secs() as _, nsecs: now.subsec_nanos() as _ },
+            stamp: roslibrust::codegen::integral_types::Time {
+                secs: now.as_secs() as _,
+                nsecs: now.subsec_nanos() as _,
+            },
             frame_id: String::new(),
         },
         joint_names: vec![HEAD_YAW_JOINT.to_string(), HEAD_PITCH_JOINT.to_string()],
@@ -196,7 +201,10 @@ async fn pose(
                 ),
                 Some(_) => format!(
                     "reached, but no settled image within {t:.0} s: {}",
-                    why_not.unwrap_or_else(|| "no image stamped after the head settled (are the camera's and the robot's clocks in step?)".to_string())
+                    why_not.unwrap_or_else(|| {
+                        "no image stamped after the head settled (are the camera's and the robot's clocks in step?)"
+                            .to_string()
+                    })
                 ),
             };
             return Ok(Outcome::Skipped(reason));

@@ -27,12 +27,8 @@ pub fn next_uncovered(plan: &[HeadJoints], tried: &[HeadJoints], min_step_deg: f
 
 fn instructions(c: &Collector<'_>) -> String {
     let o = c.opts;
-    let poses: Vec<String> = o
-        .plan
-        .iter()
-        .enumerate()
-        .map(|(k, j)| format!("  {:>2}. {}", k + 1, pose_text(*j)))
-        .collect();
+    let poses: Vec<String> =
+        o.plan.iter().enumerate().map(|(k, j)| format!("  {:>2}. {}", k + 1, pose_text(*j))).collect();
     format!(
         "Move Pepper's head by hand (stiffness off: `ALMotion.setStiffnesses(\"Head\", 0)`, autonomous life off) \
          through poses like these, keeping the tag in view, and let go at each until the head is still (about a second). \

@@ -101,17 +101,51 @@ pub struct Collected {
 #[derive(Clone, Debug, Serialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum Event {
-    Connected { master: String },
-    Inputs { color: String, camera_info: String, joint_states: String, width: u32, height: u32 },
+    Connected {
+        master: String,
+    },
+    Inputs {
+        color: String,
+        camera_info: String,
+        joint_states: String,
+        width: u32,
+        height: u32,
+    },
     /// Manual mode: what to do.
-    Instructions { text: String },
+    Instructions {
+        text: String,
+    },
     /// Manual mode: the next plan pose not yet covered.
-    Suggest { yaw_deg: f64, pitch_deg: f64 },
+    Suggest {
+        yaw_deg: f64,
+        pitch_deg: f64,
+    },
     /// Drive mode: pose `index` (1-based) of `of` commanded.
-    Pose { index: usize, of: usize, yaw_deg: f64, pitch_deg: f64 },
-    PoseSkipped { index: usize, yaw_deg: f64, pitch_deg: f64, reason: String },
-    View { name: String, yaw_deg: f64, pitch_deg: f64, used: bool, reason: Option<String>, good: usize, needed: usize },
-    Interrupted { good: usize, needed: usize },
+    Pose {
+        index: usize,
+        of: usize,
+        yaw_deg: f64,
+        pitch_deg: f64,
+    },
+    PoseSkipped {
+        index: usize,
+        yaw_deg: f64,
+        pitch_deg: f64,
+        reason: String,
+    },
+    View {
+        name: String,
+        yaw_deg: f64,
+        pitch_deg: f64,
+        used: bool,
+        reason: Option<String>,
+        good: usize,
+        needed: usize,
+    },
+    Interrupted {
+        good: usize,
+        needed: usize,
+    },
 }
 
 /// The collection loop's state, shared by both modes.
@@ -227,8 +261,9 @@ pub fn collect(
 }
 
 fn no_master(uri: &str, why: impl std::fmt::Display) -> Error {
-    Error::usage(format!("the ROS master at {uri} does not answer ({why})"))
-        .with_hint("is roscore (or naoqi_driver's launch) running? pass --master http://HOST:11311 or set ROS_MASTER_URI")
+    Error::usage(format!("the ROS master at {uri} does not answer ({why})")).with_hint(
+        "is roscore (or naoqi_driver's launch) running? pass --master http://HOST:11311 or set ROS_MASTER_URI",
+    )
 }
 
 async fn session(
