@@ -120,21 +120,8 @@ pub fn read(path: &Path, topics: &BagTopics, settling: Settling, min_interval_s:
             let m = m?;
             let img: sensor_msgs::Image = decode(path, &m)?;
             let stamp = stamp_of(&img.header, &m);
-            if let Some(f) = frames.iter_mut().find(|f| (f.stamp - stamp).abs() < 0.02 && f.depth.is_none())
-                && matches!(img.encoding.as_str(), "16UC1" | "mono16")
-            {
-                let big = img.is_bigendian != 0;
-                let v: Vec<u16> = img
-                    .data
-                    .chunks_exact(2)
-                    .map(|c| if big { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) })
-                    .collect();
-                let step = img.step as usize / 2;
-                let (w, h) = (img.width as usize, img.height as usize);
-                if step >= w && v.len() >= step * h {
-                    let data: Vec<u16> = (0..h).flat_map(|r| v[r * step..r * step + w].iter().copied()).collect();
-                    f.depth = ImageBuffer::from_raw(img.width, img.height, data);
-                }
+            if let Some(f) = frames.iter_mut().find(|f| (f.stamp - stamp).abs() < 0.02 && f.depth.is_none()) {
+                f.depth = crate::ros::image::to_depth_u16(&img).ok();
             }
         }
     }

@@ -1,7 +1,8 @@
 //! Writing a views folder (`calibrate --ros --save-views DIR`) in the layout `--views` reads
 //! ([`super::views`]), so that a live session can be solved again offline: `camera_info.yaml`
 //! from the camera_info message (camera_calibration_parsers' layout), the grey images the
-//! detector saw as PNG (lossless, so the detections are the same), `stamps.txt`, and the joint
+//! detector saw as PNG (lossless, so the detections are the same), the aligned depth images
+//! (16-bit PNG, millimetres) when there were any, `stamps.txt`, and the joint
 //! samples around each view in `joints.csv` (numbers written to round-trip exactly, so the
 //! settled head angles are the same).
 
@@ -41,6 +42,16 @@ pub fn check_target(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+fn png<P: image::PixelWithColorType>(img: &image::ImageBuffer<P, Vec<P::Subpixel>>, name: &str) -> Result<Vec<u8>>
+where
+    [P::Subpixel]: image::EncodableLayout,
+{
+    let mut out = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
+        .map_err(|e| Error::runtime(format!("encoding view {name}"), e.to_string()))?;
+    Ok(out)
+}
+
 fn write(path: &Path, data: &[u8]) -> Result<()> {
     crate::atomic::write(path, data).map_err(|(at, e)| Error::io(at, e))
 }
@@ -50,15 +61,18 @@ pub fn write_views(dir: &Path, info: &CameraInfo, views: &[LiveView]) -> Result<
     check_target(dir)?;
     let color = dir.join("color");
     std::fs::create_dir_all(&color).map_err(|e| Error::io(&color, e))?;
+    let depth = dir.join("depth");
+    if views.iter().any(|v| v.depth.is_some()) {
+        std::fs::create_dir_all(&depth).map_err(|e| Error::io(&depth, e))?;
+    }
     write(&dir.join("camera_info.yaml"), camera_info_yaml(info).as_bytes())?;
     let mut stamps = String::new();
     let mut samples = Vec::new();
     for v in views {
-        let mut png = Vec::new();
-        v.gray
-            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-            .map_err(|e| Error::runtime(format!("encoding view {}", v.name), e.to_string()))?;
-        write(&color.join(format!("{}.png", v.name)), &png)?;
+        write(&color.join(format!("{}.png", v.name)), &png(&v.gray, &v.name)?)?;
+        if let Some(d) = &v.depth {
+            write(&depth.join(format!("{}.png", v.name)), &png(d, &v.name)?)?;
+        }
         stamps.push_str(&format!("{} {:?}\n", v.name, v.stamp));
         samples.extend(v.samples.iter().copied());
     }
@@ -101,7 +115,15 @@ mod tests {
         let stamp = samples[15].stamp + 0.001;
         let gray = image::GrayImage::from_fn(64, 48, |x, y| image::Luma([(x * 3 + y) as u8]));
         let joints = settle(&samples, stamp, Default::default()).unwrap();
-        let v = LiveView { name: "000000".into(), stamp, gray: gray.clone(), joints, samples: samples.clone() };
+        let depth = image::ImageBuffer::from_fn(64, 48, |x, y| image::Luma([1000 + (x * 7 + y) as u16]));
+        let v = LiveView {
+            name: "000000".into(),
+            stamp,
+            gray: gray.clone(),
+            joints,
+            depth: Some(depth.clone()),
+            samples: samples.clone(),
+        };
         let out = dir.path().join("views");
         write_views(&out, &info, &[v]).unwrap();
         let f = ViewsFolder::open(&out).unwrap();
@@ -109,6 +131,8 @@ mod tests {
         assert_eq!(f.views[0].stamp, stamp);
         assert_eq!(settle(&f.joints, stamp, Default::default()).unwrap(), joints);
         assert_eq!(image::open(&f.views[0].color).unwrap().to_luma8(), gray);
+        let d = image::open(f.views[0].depth.as_ref().unwrap()).unwrap();
+        assert_eq!(d.as_luma16().unwrap(), &depth);
         let i = Intrinsics::load(&f.camera_info).unwrap();
         assert_eq!((i.width, i.fx, i.ppy), (64, 60.1, 24.125));
         // A second session does not write into the first one's folder.

@@ -58,9 +58,13 @@ impl Progress {
         }
         match e {
             Event::Connected { master } => self.say(format!("connected to the ROS master at {master}")),
-            Event::Inputs { color, camera_info, joint_states, width, height } => {
-                self.say(format!("receiving {color} ({width}x{height}), {camera_info} and {joint_states}"))
-            }
+            Event::Inputs { color, camera_info, joint_states, depth, width, height } => self.say(format!(
+                "receiving {color} ({width}x{height}), {camera_info}, {joint_states}{}",
+                match depth {
+                    Some(d) => format!(" and {d}"),
+                    None => " (no aligned depth: the depth check is skipped)".to_string(),
+                }
+            )),
             Event::Instructions { text } => self.say(text.clone()),
             Event::Suggest { yaw_deg, pitch_deg } => {
                 let m = format!("next: move the head to HeadYaw {yaw_deg:+.0}, HeadPitch {pitch_deg:+.0} deg");
@@ -161,6 +165,7 @@ pub(super) fn collect(
         topics: LiveTopics {
             color: topics.color.clone(),
             camera_info: topics.camera_info.clone(),
+            depth: topics.depth.clone(),
             joint_states: topics.joints.clone(),
             joint_angles: topics.names.resolve(JOINT_ANGLES_TOPIC),
         },

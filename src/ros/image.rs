@@ -7,7 +7,7 @@
 //! The two depth encodings differ by a factor of 1000 when mixed up, a bug another HRI node
 //! shipped: here each is read by its encoding, never guessed.
 
-use image::{GrayImage, RgbImage};
+use image::{GrayImage, ImageBuffer, Luma, RgbImage};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 use super::msgs::{realsense2_camera, sensor_msgs, std_msgs};
@@ -74,6 +74,23 @@ pub fn to_gray(msg: &sensor_msgs::Image) -> Result<GrayImage, String> {
         return Ok(GrayImage::from_raw(msg.width, msg.height, out).expect("the buffer has width x height pixels"));
     }
     Ok(image::DynamicImage::ImageRgb8(to_rgb(msg)?).to_luma8())
+}
+
+/// A 16-bit depth image message (`16UC1`/`mono16`) as it is, in its integer units (millimetres
+/// on a RealSense), rows packed.
+pub fn to_depth_u16(msg: &sensor_msgs::Image) -> Result<ImageBuffer<Luma<u16>, Vec<u16>>, String> {
+    if !matches!(msg.encoding.as_str(), "16UC1" | "mono16") {
+        return Err(format!("depth encoding '{}' is not 16-bit (16UC1, mono16)", msg.encoding));
+    }
+    let big = msg.is_bigendian != 0;
+    let mut v = Vec::with_capacity(msg.width as usize * msg.height as usize);
+    for row in rows(msg, 2)? {
+        v.extend(
+            row.chunks_exact(2)
+                .map(|c| if big { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) }),
+        );
+    }
+    Ok(ImageBuffer::from_raw(msg.width, msg.height, v).expect("the buffer has width x height pixels"))
 }
 
 /// A depth image message; `scale` is metres per unit of integer depth.

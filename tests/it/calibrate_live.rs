@@ -139,6 +139,9 @@ fn live_drive_recovers_the_mount_and_its_saved_views_solve_again_offline() {
     assert!(commands >= plan, "{commands} commands for {plan} poses");
     assert_no_moving_views(&saved, &log);
     assert_eq!(r["verdict"]["pass"], true, "{r}");
+    // The aligned depth of each view, checked against the tag's distance.
+    assert_eq!(r["depth"]["views"], plan, "{r}");
+    assert!(r["depth"]["pass"] == true && (r["depth"]["ratio"].as_f64().unwrap() - 1.0).abs() < 0.01, "{r}");
     assert!(std::fs::read_to_string(dir.path().join("out/extrinsics.yaml")).unwrap().contains("parent: Head"));
 
     // The saved views, solved offline: the same answer.
@@ -164,6 +167,7 @@ fn live_drive_recovers_the_mount_and_its_saved_views_solve_again_offline() {
     eprintln!("saved views re-solved offline: {dmm:.2e} mm {ddeg:.2e} deg from the live answer");
     assert!(dmm < 1e-6 && ddeg < 1e-6, "{r2}\n{r}");
     assert_eq!(r2["views_used"], r["views_used"]);
+    assert_eq!(r2["depth"], r["depth"], "the saved depth images give the same depth check");
 }
 
 /// `--manual`: the robot moves its own head (the simulator's script of the test's grid, not
@@ -186,6 +190,7 @@ fn live_manual_collects_a_view_at_each_pose_the_head_is_held_at() {
     let n = poses.len();
     let mut cfg = SimConfig::new(Behaviour::Script { poses, dwell_s: 1.5, speed: 0.5 }, &truth);
     cfg.encoding = "bgr8".into();
+    cfg.depth = false;
     let sim = Sim::start(&master, &cfg);
     let dir = tempfile::tempdir().unwrap();
     let saved = dir.path().join("saved");
@@ -205,6 +210,7 @@ fn live_manual_collects_a_view_at_each_pose_the_head_is_held_at() {
     assert_eq!(r["views_used"], n, "{r}");
     assert_eq!(commands, 0, "--manual must not command the head");
     assert!(events.iter().any(|e| e["event"] == "instructions"));
+    assert!(r["depth"].is_null(), "no depth topic, no depth check: {r}");
     assert_no_moving_views(&saved, &log);
 }
 

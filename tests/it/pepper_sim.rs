@@ -8,8 +8,8 @@
 //!   lengths, or a speed outside 0..1, is refused whole and complained about (on stdout).
 //! - `/joint_states` at 50 Hz, stamped, with every body joint naoqi_driver lists (the head's
 //!   first), positions, velocities and efforts.
-//! - `/camera/color/image_raw` (`rgb8` or `bgr8`, 1280x720) and `/camera/color/camera_info` at
-//!   about 10 Hz: the tag scene of [`super::calibrate`] rendered at the head's pose at the
+//! - `/camera/color/image_raw` (`rgb8` or `bgr8`, 1280x720), `/camera/color/camera_info` and
+//!   `/camera/aligned_depth_to_color/image_raw` (16UC1, mm) at about 10 Hz: the tag scene of [`super::calibrate`] rendered at the head's pose at the
 //!   image's stamp, and, while the head moves, the average of the renders at the start and the
 //!   end of a 40 ms exposure (a smeared, wrong image that only the settling logic keeps out).
 //!
@@ -84,6 +84,7 @@ pub struct SimConfig {
     pub encoding: String,
     pub images: bool,
     pub camera_info: bool,
+    pub depth: bool,
     pub joint_states: bool,
     /// The true camera_link in Head: translation and quaternion (w, x, y, z).
     pub mount: ([f64; 3], [f64; 4]),
@@ -100,6 +101,7 @@ impl SimConfig {
             encoding: "rgb8".into(),
             images: true,
             camera_info: true,
+            depth: true,
             joint_states: true,
             mount: ([t.x, t.y, t.z], [q.w, q.i, q.j, q.k]),
             fps: 10.0,
@@ -284,7 +286,7 @@ fn render_loop(
     cfg: SimConfig,
     head: Arc<Mutex<Head>>,
     stop: Arc<AtomicBool>,
-    tx: tokio::sync::mpsc::Sender<sensor_msgs::Image>,
+    tx: tokio::sync::mpsc::Sender<(sensor_msgs::Image, sensor_msgs::Image)>,
 ) {
     let scene = Scene::new(cfg.mount());
     let mut rng = StdRng::seed_from_u64(cfg.seed);
@@ -305,7 +307,7 @@ fn render_loop(
             }
         };
         let deg = |v: [f64; 2]| (v[0].to_degrees(), v[1].to_degrees());
-        let (g0, _) = scene.render(deg(a).0, deg(a).1, &mut rng);
+        let (g0, depth) = scene.render(deg(a).0, deg(a).1, &mut rng);
         let gray = if a == b {
             g0
         } else {
@@ -333,8 +335,17 @@ fn render_loop(
             step: W * 3,
             data,
         };
+        let depth = sensor_msgs::Image {
+            header: header(t + 0.002, "camera_color_optical_frame"),
+            height: H,
+            width: W,
+            encoding: "16UC1".into(),
+            is_bigendian: 0,
+            step: W * 2,
+            data: depth.as_raw().iter().flat_map(|v| v.to_le_bytes()).collect(),
+        };
         println!("sim: image {t:?} {}", if a == b { "still" } else { "moving" });
-        if tx.blocking_send(img).is_err() {
+        if tx.blocking_send((img, depth)).is_err() {
             return;
         }
         if let Some(rest) = period.checked_sub(started.elapsed()) {
@@ -357,6 +368,8 @@ async fn node(cfg: SimConfig, stop: Arc<AtomicBool>) {
     let joint_pub = nh.advertise::<sensor_msgs::JointState>("/joint_states", 10, false).await.unwrap();
     let image_pub = nh.advertise::<sensor_msgs::Image>("/camera/color/image_raw", 2, false).await.unwrap();
     let info_pub = nh.advertise::<sensor_msgs::CameraInfo>("/camera/color/camera_info", 2, false).await.unwrap();
+    let depth_pub =
+        nh.advertise::<sensor_msgs::Image>("/camera/aligned_depth_to_color/image_raw", 2, false).await.unwrap();
     {
         let (head, behaviour) = (head.clone(), cfg.behaviour.clone());
         tokio::spawn(async move {
@@ -374,20 +387,23 @@ async fn node(cfg: SimConfig, stop: Arc<AtomicBool>) {
             }
         });
     }
-    let (tx, mut rx) = tokio::sync::mpsc::channel::<sensor_msgs::Image>(2);
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<(sensor_msgs::Image, sensor_msgs::Image)>(2);
     if cfg.images || cfg.camera_info {
         let (cfg, head, stop) = (cfg.clone(), head.clone(), stop.clone());
         std::thread::spawn(move || render_loop(cfg, head, stop, tx));
     }
-    let (images, infos) = (cfg.images, cfg.camera_info);
+    let (images, infos, depths) = (cfg.images, cfg.camera_info, cfg.depth);
     tokio::spawn(async move {
-        while let Some(img) = rx.recv().await {
+        while let Some((img, depth)) = rx.recv().await {
             let t = pepper_kit::ros::image::stamp_secs(&img.header);
             if infos {
                 let _ = info_pub.publish(&camera_info(t)).await;
             }
             if images {
                 let _ = image_pub.publish(&img).await;
+            }
+            if depths {
+                let _ = depth_pub.publish(&depth).await;
             }
         }
     });

@@ -2,7 +2,9 @@
 //! `/joint_angles` (`naoqi_bridge_msgs/JointAnglesWithSpeed`, absolute angles: naoqi_driver
 //! calls `ALMotion.setAngles(names, angles, speed)` with it).
 //!
-//! Each pose: the command (inside the joints' ranges, re-sent every second in case one was
+//! With fewer views needed than the plan has poses, an evenly spaced subset of the plan is
+//! visited first (so that the views still mix yaw and pitch), then the rest while views are
+//! missing. Each pose: the command (inside the joints' ranges, re-sent every second in case one was
 //! lost), then a wait until `/joint_states` shows the head within the reach tolerance of it;
 //! from then, the first image stamped a settling window after that moment whose window the
 //! joint log covers and shows steady ([`crate::calibrate::views::settle`]) is measured. A pose
@@ -65,6 +67,18 @@ pub fn command(target: HeadJoints, speed: f64) -> JointAnglesWithSpeed {
     }
 }
 
+/// The order the plan's `n` poses are visited in for `needed` views: every `n / needed`-th
+/// pose first, then the others, each part in the plan's order.
+pub fn visit_order(n: usize, needed: usize) -> Vec<usize> {
+    if needed >= n {
+        return (0..n).collect();
+    }
+    let mut first: Vec<usize> = (0..needed).map(|k| k * n / needed).collect();
+    first.dedup();
+    let rest = (0..n).filter(|i| !first.contains(i));
+    first.clone().into_iter().chain(rest).collect()
+}
+
 enum Outcome {
     Done,
     Skipped(String),
@@ -89,11 +103,11 @@ pub async fn run(c: &mut Collector<'_>, p: &Publisher<JointAnglesWithSpeed>, spe
     }
     let home = c.inbox().newest_joints().map(|j| j.joints);
     let plan = c.opts.plan.clone();
-    for (k, wanted) in plan.iter().enumerate() {
+    for k in visit_order(plan.len(), c.opts.views_needed) {
         if c.done() || c.stopped() {
             break;
         }
-        let (target, note) = clamp_to_limits(*wanted);
+        let (target, note) = clamp_to_limits(plan[k]);
         let label = format!("pose {} ({})", k + 1, pose_text(target));
         if let Some(n) = note {
             tracing::warn!("{n}");
@@ -224,6 +238,19 @@ mod tests {
         let (c, note) = clamp_to_limits(HeadJoints { yaw: -3.0, pitch: 1.0 });
         assert!(c.within_limits(0.0) && c.yaw < -2.0 && c.pitch > 0.6, "{c:?}");
         assert!(note.unwrap().contains("beyond the head's range"));
+    }
+
+    #[test]
+    fn a_partial_plan_is_spread_over_the_whole_plan() {
+        assert_eq!(visit_order(5, 9), [0, 1, 2, 3, 4]);
+        assert_eq!(
+            visit_order(25, 6),
+            [0, 4, 8, 12, 16, 20, 1, 2, 3, 5, 6, 7, 9, 10, 11, 13, 14, 15, 17, 18, 19, 21, 22, 23, 24]
+        );
+        let o = visit_order(25, 24);
+        let mut sorted = o.clone();
+        sorted.sort();
+        assert_eq!(sorted, (0..25).collect::<Vec<_>>());
     }
 
     #[test]

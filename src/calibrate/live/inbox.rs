@@ -1,7 +1,7 @@
 //! What the live calibration has received, filed by the subscriber tasks and read by the
 //! collection loop: the joint log (HeadYaw and HeadPitch of `/joint_states`, in stamp order),
-//! the newest colour images (raw messages, decoded only when one is chosen), the first
-//! camera_info, and when each stream was last heard from. Pure bookkeeping: no ROS, no clock
+//! the newest colour images and aligned depth images (raw messages, decoded only when one is
+//! chosen), the first camera_info, and when each stream was last heard from. Pure bookkeeping: no ROS, no clock
 //! but the arrival instants it is given.
 
 use std::collections::VecDeque;
@@ -24,12 +24,14 @@ pub struct Heard {
     pub image: Option<Instant>,
     pub info: Option<Instant>,
     pub joints: Option<Instant>,
+    pub depth: Option<Instant>,
 }
 
 #[derive(Default)]
 pub struct Inbox {
     joints: Vec<JointSample>,
     images: VecDeque<(f64, sensor_msgs::Image)>,
+    depth: VecDeque<(f64, sensor_msgs::Image)>,
     pub info: Option<sensor_msgs::CameraInfo>,
     pub heard: Heard,
     /// JointState messages refused (no head joints, no stamp), and the first reason.
@@ -71,6 +73,24 @@ impl Inbox {
         while self.images.len() > IMAGES_KEPT {
             self.images.pop_front();
         }
+    }
+
+    /// Files an aligned depth image (the oldest goes when [`IMAGES_KEPT`] are waiting).
+    pub fn file_depth(&mut self, msg: sensor_msgs::Image, at: Instant) {
+        self.heard.depth = Some(at);
+        self.depth.push_back((stamp_secs(&msg.header), msg));
+        while self.depth.len() > IMAGES_KEPT {
+            self.depth.pop_front();
+        }
+    }
+
+    /// The depth image stamped nearest `stamp`, within `slop_s`.
+    pub fn depth_near(&self, stamp: f64, slop_s: f64) -> Option<&sensor_msgs::Image> {
+        self.depth
+            .iter()
+            .filter(|(s, _)| (s - stamp).abs() <= slop_s)
+            .min_by(|a, b| (a.0 - stamp).abs().total_cmp(&(b.0 - stamp).abs()))
+            .map(|(_, m)| m)
     }
 
     pub fn file_info(&mut self, msg: sensor_msgs::CameraInfo, at: Instant) {
@@ -159,6 +179,12 @@ mod tests {
         // Taken with the older ones: nothing is left.
         assert!(b.take_image(0.0, 0.0).is_none() && b.newest_image_stamp().is_none());
         assert!((b.settled_at(100.2, Settling::default()).unwrap().yaw - 0.3).abs() < 1e-12);
+        // The depth image nearest a stamp, if near enough.
+        for t in [100.19, 100.215, 100.3] {
+            b.file_depth(img(t), now);
+        }
+        assert_eq!(b.depth_near(100.2, 0.02).map(|m| stamp_secs(&m.header)), Some(100.19));
+        assert!(b.depth_near(100.25, 0.02).is_none());
         assert_eq!(b.samples_around(100.2, 0.05).len(), 5);
     }
 

@@ -25,7 +25,7 @@ use roslibrust::ros1::NodeHandle;
 use serde::Serialize;
 
 use self::inbox::Inbox;
-use super::measure::{Measurer, size_mismatch};
+use super::measure::{DepthMm, Measurer, size_mismatch};
 use super::solve::Measured;
 use super::views::{JointSample, Settling};
 use crate::error::{Error, Result};
@@ -35,12 +35,16 @@ use crate::ros::msgs::sensor_msgs;
 
 /// naoqi_driver's joint-angle command topic (`TeleopSubscriber`, an absolute name).
 pub const JOINT_ANGLES_TOPIC: &str = "/joint_angles";
+/// A depth image belongs to a colour image stamped this close, seconds.
+pub const DEPTH_SLOP_S: f64 = 0.02;
 
 /// The topics of a live session, resolved.
 #[derive(Clone, Debug)]
 pub struct LiveTopics {
     pub color: String,
     pub camera_info: String,
+    /// Depth aligned to colour (optional: without it the depth check is skipped).
+    pub depth: String,
     pub joint_states: String,
     pub joint_angles: String,
 }
@@ -79,6 +83,7 @@ pub struct LiveView {
     pub stamp: f64,
     pub gray: GrayImage,
     pub joints: HeadJoints,
+    pub depth: Option<DepthMm>,
     /// The joint samples around the stamp (the settling window and a little more).
     pub samples: Vec<JointSample>,
 }
@@ -108,6 +113,8 @@ pub enum Event {
         color: String,
         camera_info: String,
         joint_states: String,
+        /// The depth topic, when it was heard.
+        depth: Option<String>,
         width: u32,
         height: u32,
     },
@@ -216,12 +223,20 @@ impl Collector<'_> {
         self.out.measured += 1;
         let name = format!("{:06}", self.out.used.len());
         let intr = self.out.intrinsics;
-        let result = self.measurer.measure(&name, joints, &gray, None, &intr);
+        let depth = self
+            .inbox()
+            .depth_near(stamp, DEPTH_SLOP_S)
+            .map(crate::ros::image::to_depth_u16)
+            .and_then(|d| {
+                d.map_err(|e| tracing::warn!("{}: {e} (the depth check skips it)", self.opts.topics.depth)).ok()
+            })
+            .filter(|d| d.dimensions() == (intr.width, intr.height));
+        let result = self.measurer.measure(&name, joints, &gray, depth.as_ref(), &intr);
         let (used, reason) = match result {
             Ok(m) => {
                 let samples = self.inbox().samples_around(stamp, self.opts.settling.window_s + 0.05);
                 self.out.used.push(m);
-                self.out.views.push(LiveView { name: name.clone(), stamp, gray, joints, samples });
+                self.out.views.push(LiveView { name: name.clone(), stamp, gray, joints, depth, samples });
                 (true, None)
             }
             Err(why) => {
@@ -295,6 +310,15 @@ async fn session(
             }
         }
     }));
+    let mut depth = nh.subscribe::<sensor_msgs::Image>(&t.depth, 2).await.map_err(|e| sub_err(&t.depth, e))?;
+    let b = inbox.clone();
+    tasks.push(tokio::spawn(async move {
+        while let Some(m) = depth.next().await {
+            if let Ok(m) = m {
+                b.lock().expect("no task panics holding the inbox").file_depth(m, Instant::now());
+            }
+        }
+    }));
     let mut info =
         nh.subscribe::<sensor_msgs::CameraInfo>(&t.camera_info, 1).await.map_err(|e| sub_err(&t.camera_info, e))?;
     let b = inbox.clone();
@@ -321,10 +345,12 @@ async fn session(
     };
     let result = async {
         let (info, intrinsics) = wait_for_inputs(opts, &inbox, stop).await?;
+        let depth_heard = inbox.lock().expect("no task panics holding the inbox").heard.depth.is_some();
         on_event(&Event::Inputs {
             color: t.color.clone(),
             camera_info: t.camera_info.clone(),
             joint_states: t.joint_states.clone(),
+            depth: depth_heard.then(|| t.depth.clone()),
             width: intrinsics.width,
             height: intrinsics.height,
         });
@@ -368,11 +394,10 @@ async fn wait_for_inputs(
     let start = Instant::now();
     let t = &opts.topics;
     loop {
-        let (info, heard, refused, why) = {
+        let (info, heard, refused, why, have_joints) = {
             let b = inbox.lock().expect("no task panics holding the inbox");
-            (b.info.clone(), b.heard, b.joints_refused, b.joints_refused_why.clone())
+            (b.info.clone(), b.heard, b.joints_refused, b.joints_refused_why.clone(), b.newest_joints().is_some())
         };
-        let have_joints = inbox.lock().expect("no task panics holding the inbox").newest_joints().is_some();
         if let (Some(info), Some(_), true) = (&info, heard.image, have_joints) {
             let intr = crate::ros::image::to_intrinsics(info).map_err(|e| {
                 Error::input(&t.camera_info, e).with_hint("the colour camera_info must carry the calibrated K")
