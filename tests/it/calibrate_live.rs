@@ -194,7 +194,7 @@ fn live_manual_collects_a_view_at_each_pose_the_head_is_held_at() {
     let sim = Sim::start(&master, &cfg);
     let dir = tempfile::tempdir().unwrap();
     let saved = dir.path().join("saved");
-    let f = calibrate_ros(&master, dir.path(), &["--manual", "--settle-deg", "90", "--save-views", saved.to_str().unwrap()])
+    let f = calibrate_ros(&master, dir.path(), &["--manual", "--save-views", saved.to_str().unwrap()])
         .finish(Duration::from_secs(900));
     let commands = sim.commands();
     let log = sim.stop();
