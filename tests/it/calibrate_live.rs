@@ -109,7 +109,7 @@ fn live_drive_recovers_the_mount_and_its_saved_views_solve_again_offline() {
     let saved = dir.path().join("saved");
     let t0 = std::time::Instant::now();
     let f =
-        calibrate_ros(&master, dir.path(), &["--save-views", saved.to_str().unwrap()]).finish(Duration::from_secs(900));
+        calibrate_ros(&master, dir.path(), &["--save-views", saved.to_str().unwrap()]).finish(Duration::from_secs(300));
     let secs = t0.elapsed().as_secs_f64();
     let commands = sim.commands();
     let complaints = sim.complaints();
@@ -195,7 +195,7 @@ fn live_manual_collects_a_view_at_each_pose_the_head_is_held_at() {
     let dir = tempfile::tempdir().unwrap();
     let saved = dir.path().join("saved");
     let f = calibrate_ros(&master, dir.path(), &["--manual", "--save-views", saved.to_str().unwrap()])
-        .finish(Duration::from_secs(900));
+        .finish(Duration::from_secs(300));
     let commands = sim.commands();
     let log = sim.stop();
     assert!(f.exited && f.status.success(), "{}\n{}", f.stderr, f.stdout);
