@@ -1,7 +1,8 @@
 //! `pepper-kit calibrate --ros`: the command-line side of a live session
 //! ([`crate::calibrate::live`]): the master and topics from the flags and the runtime's
 //! settings, SIGINT/SIGTERM, the progress (a bar on a terminal, plain lines on stderr
-//! otherwise, JSON event lines on stdout with `--json`) and `--save-views`. The collected
+//! otherwise, JSON event lines on stdout with `--json`; `--manual`'s instructions always on
+//! stderr) and `--save-views`. The collected
 //! views go back to `calibrate`'s one solve-and-report path.
 
 use std::io::IsTerminal;
@@ -54,6 +55,10 @@ impl Progress {
     fn on(&self, e: &Event) {
         if let Progress::Json(out) = self {
             out.record(e);
+            // The technician reads the instructions whatever the output mode.
+            if let Event::Instructions { text } = e {
+                eprintln!("{text}");
+            }
             return;
         }
         match e {
