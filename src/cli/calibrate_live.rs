@@ -124,20 +124,6 @@ fn stop_flag() -> Result<Arc<AtomicBool>> {
     Ok(flag)
 }
 
-/// The master's URI: `--master`, `ROS_MASTER_URI`, or the local default.
-fn master_uri(args: &CalibrateArgs) -> Result<String> {
-    let uri = args
-        .master
-        .clone()
-        .or_else(|| std::env::var("ROS_MASTER_URI").ok())
-        .unwrap_or_else(|| "http://localhost:11311".to_string());
-    if !uri.starts_with("http://") {
-        return Err(Error::usage(format!("ROS master URI '{uri}' is not an http:// URI"))
-            .with_hint("pass --master http://HOST:11311 (or set ROS_MASTER_URI)"));
-    }
-    Ok(uri)
-}
-
 pub(super) fn collect(
     args: &CalibrateArgs,
     topics: &Topics,
@@ -163,7 +149,7 @@ pub(super) fn collect(
     if needed == 0 {
         return Err(Error::usage("--views-needed must be at least 1"));
     }
-    let master = master_uri(args)?;
+    let master = crate::ros::names::master_uri(args.master.as_deref())?;
     let opts = LiveOptions {
         master_uri: master.clone(),
         node_name: topics.names.node.clone(),

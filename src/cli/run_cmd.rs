@@ -95,15 +95,7 @@ fn run_node(args: RunArgs, settings: &mut Settings, out: &Output, writer: &mut O
             std::env::set_var("ROS_HOSTNAME", h);
         }
     }
-    let master_uri = names
-        .master_uri
-        .clone()
-        .or_else(|| std::env::var("ROS_MASTER_URI").ok())
-        .unwrap_or_else(|| "http://localhost:11311".to_string());
-    if !master_uri.starts_with("http://") {
-        return Err(Error::usage(format!("ROS master URI '{master_uri}' is not an http:// URI"))
-            .with_hint("set ROS_MASTER_URI=http://HOST:11311 (or __master:=)"));
-    }
+    let master_uri = crate::ros::names::master_uri(names.master_uri.as_deref())?;
     let frame = OutputFrame::for_run(settings.ros.extrinsics.as_deref(), &settings.frame)?;
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {

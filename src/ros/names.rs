@@ -24,6 +24,20 @@ pub struct RosNames {
     remaps: Vec<(String, String)>,
 }
 
+/// The ROS master's URI: `given` (`__master:=`, `--master`), else `ROS_MASTER_URI`, else the
+/// local default; it must be an `http://` URI.
+pub fn master_uri(given: Option<&str>) -> Result<String> {
+    let uri = given
+        .map(str::to_string)
+        .or_else(|| std::env::var("ROS_MASTER_URI").ok())
+        .unwrap_or_else(|| "http://localhost:11311".to_string());
+    if !uri.starts_with("http://") {
+        return Err(Error::usage(format!("ROS master URI '{uri}' is not an http:// URI"))
+            .with_hint("set ROS_MASTER_URI=http://HOST:11311 (or __master:=, or calibrate's --master)"));
+    }
+    Ok(uri)
+}
+
 /// Whether `name` is a legal ROS graph name: letters, digits, `_` and `/`, starting with a
 /// letter, `/` or `~`, with no empty component.
 pub fn is_legal(name: &str) -> bool {

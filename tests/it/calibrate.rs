@@ -288,22 +288,55 @@ fn write_views(dir: &Path, scene: &Scene, poses: &[Pose], seed: u64) {
 
 fn calibrate(dir: &Path, extra: &[&str]) -> std::process::Output {
     let views = dir.join("views");
-    let out = dir.join("out");
-    let mut args = vec![
-        "calibrate",
-        "--views",
-        views.to_str().unwrap(),
-        "--tag-size",
-        "0.16",
-        "--nominal",
-        "",
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    let nominal = views.join("nominal.yaml");
-    args[6] = nominal.to_str().unwrap();
-    args.extend_from_slice(extra);
-    common::run_in(dir, &args)
+    calibrate_views(dir, &views, &views.join("nominal.yaml"), &dir.join("out"), extra)
+}
+
+/// `calibrate --views VIEWS --tag-size 0.16 --nominal NOMINAL --out OUT EXTRA` in `dir`.
+pub(super) fn calibrate_views(
+    dir: &Path,
+    views: &Path,
+    nominal: &Path,
+    out: &Path,
+    extra: &[&str],
+) -> std::process::Output {
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let mut args = vec!["calibrate".to_string(), "--views".into(), s(views), "--tag-size".into(), "0.16".into()];
+    args.extend(["--nominal".into(), s(nominal), "--out".into(), s(out)]);
+    args.extend(extra.iter().map(|a| a.to_string()));
+    common::run_in(dir, &args.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
+/// A rendered depth image as realsense2_camera's aligned depth (16UC1, mm).
+pub(super) fn depth_msg(
+    header: pepper_kit::ros::msgs::std_msgs::Header,
+    depth: &ImageBuffer<Luma<u16>, Vec<u16>>,
+) -> pepper_kit::ros::msgs::sensor_msgs::Image {
+    pepper_kit::ros::msgs::sensor_msgs::Image {
+        header,
+        height: H,
+        width: W,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: W * 2,
+        data: depth.as_raw().iter().flat_map(|v| v.to_le_bytes()).collect(),
+    }
+}
+
+/// The camera_info of the rendered camera.
+pub(super) fn camera_info(
+    header: pepper_kit::ros::msgs::std_msgs::Header,
+) -> pepper_kit::ros::msgs::sensor_msgs::CameraInfo {
+    pepper_kit::ros::msgs::sensor_msgs::CameraInfo {
+        header,
+        height: H,
+        width: W,
+        distortion_model: "plumb_bob".into(),
+        D: vec![0.0; 5],
+        K: [FX, 0.0, CX, 0.0, FY, CY, 0.0, 0.0, 1.0],
+        R: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        P: [FX, 0.0, CX, 0.0, 0.0, FY, CY, 0.0, 0.0, 0.0, 1.0, 0.0],
+        ..Default::default()
+    }
 }
 
 pub(super) fn pose_of(v: &serde_json::Value) -> Isometry3<f64> {
@@ -583,27 +616,9 @@ fn calibrate_reads_a_bag() {
                 data: rgb.as_raw().clone(),
             };
             msgs.push((ts, colour, encode(&img).unwrap()));
-            let ci = sensor_msgs::CameraInfo {
-                header: header(ts),
-                height: H,
-                width: W,
-                distortion_model: "plumb_bob".into(),
-                D: vec![0.0; 5],
-                K: [FX, 0.0, CX, 0.0, FY, CY, 0.0, 0.0, 1.0],
-                R: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                P: [FX, 0.0, CX, 0.0, 0.0, FY, CY, 0.0, 0.0, 0.0, 1.0, 0.0],
-                ..Default::default()
-            };
+            let ci = camera_info(header(ts));
             msgs.push((ts, info, encode(&ci).unwrap()));
-            let dm = sensor_msgs::Image {
-                header: header(ts + 0.002),
-                height: H,
-                width: W,
-                encoding: "16UC1".into(),
-                is_bigendian: 0,
-                step: W * 2,
-                data: depth.as_raw().iter().flat_map(|v| v.to_le_bytes()).collect(),
-            };
+            let dm = depth_msg(header(ts + 0.002), &depth);
             msgs.push((ts + 0.002, depth_c, encode(&dm).unwrap()));
         }
         msgs.sort_by(|a, b| a.0.total_cmp(&b.0));

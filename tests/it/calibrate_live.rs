@@ -14,7 +14,7 @@ use std::time::Duration;
 use roslibrust::RosMessageType;
 use serde_json::Value;
 
-use super::calibrate::{err, grid, nominal, pose_of, printed_mount, write_pose};
+use super::calibrate::{calibrate_views, err, grid, nominal, pose_of, printed_mount, write_pose};
 use super::common;
 use super::pepper_sim::{Behaviour, Sim, SimConfig};
 use super::rosenv::{Finished, Master, Proc, free_port, lines, require_ros, serial};
@@ -145,22 +145,8 @@ fn live_drive_recovers_the_mount_and_its_saved_views_solve_again_offline() {
     assert!(std::fs::read_to_string(dir.path().join("out/extrinsics.yaml")).unwrap().contains("parent: Head"));
 
     // The saved views, solved offline: the same answer.
-    let out2 = dir.path().join("out2");
-    let o = common::run_in(
-        dir.path(),
-        &[
-            "calibrate",
-            "--views",
-            saved.to_str().unwrap(),
-            "--tag-size",
-            "0.16",
-            "--nominal",
-            dir.path().join("nominal.yaml").to_str().unwrap(),
-            "--out",
-            out2.to_str().unwrap(),
-            "--json",
-        ],
-    );
+    let o =
+        calibrate_views(dir.path(), &saved, &dir.path().join("nominal.yaml"), &dir.path().join("out2"), &["--json"]);
     assert_eq!(common::code(&o), 0, "{}", common::stderr(&o));
     let r2 = &common::json_lines(&o)[0];
     let (dmm, ddeg) = err(&pose_of(&r2["estimate"]), &pose_of(&r["estimate"]));

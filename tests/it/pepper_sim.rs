@@ -31,7 +31,7 @@ use rand_distr::{Distribution, Normal};
 use roslibrust::codegen::integral_types::Time;
 use serde::{Deserialize, Serialize};
 
-use super::calibrate::{CX, CY, FX, FY, H, Scene, W};
+use super::calibrate::{H, Scene, W, camera_info, depth_msg};
 use super::rosenv::{Master, Proc};
 use pepper_kit::perception::head::{HEAD_PITCH_LIMITS_RAD, HEAD_YAW_LIMIT_RAD};
 use pepper_kit::ros::msgs::{naoqi_bridge_msgs, sensor_msgs, std_msgs};
@@ -267,20 +267,6 @@ fn step(head: &mut Head, behaviour: &Behaviour, t: f64, dt: f64) {
     }
 }
 
-fn camera_info(t: f64) -> sensor_msgs::CameraInfo {
-    sensor_msgs::CameraInfo {
-        header: header(t, "camera_color_optical_frame"),
-        height: H,
-        width: W,
-        distortion_model: "plumb_bob".into(),
-        D: vec![0.0; 5],
-        K: [FX, 0.0, CX, 0.0, FY, CY, 0.0, 0.0, 1.0],
-        R: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        P: [FX, 0.0, CX, 0.0, 0.0, FY, CY, 0.0, 0.0, 0.0, 1.0, 0.0],
-        ..Default::default()
-    }
-}
-
 /// The render loop (a thread): images at the head's pose over each exposure.
 fn render_loop(
     cfg: SimConfig,
@@ -335,15 +321,7 @@ fn render_loop(
             step: W * 3,
             data,
         };
-        let depth = sensor_msgs::Image {
-            header: header(t + 0.002, "camera_color_optical_frame"),
-            height: H,
-            width: W,
-            encoding: "16UC1".into(),
-            is_bigendian: 0,
-            step: W * 2,
-            data: depth.as_raw().iter().flat_map(|v| v.to_le_bytes()).collect(),
-        };
+        let depth = depth_msg(header(t + 0.002, "camera_color_optical_frame"), &depth);
         println!("sim: image {t:?} {}", if a == b { "still" } else { "moving" });
         if tx.blocking_send((img, depth)).is_err() {
             return;
@@ -397,7 +375,7 @@ async fn node(cfg: SimConfig, stop: Arc<AtomicBool>) {
         while let Some((img, depth)) = rx.recv().await {
             let t = pepper_kit::ros::image::stamp_secs(&img.header);
             if infos {
-                let _ = info_pub.publish(&camera_info(t)).await;
+                let _ = info_pub.publish(&camera_info(header(t, "camera_color_optical_frame"))).await;
             }
             if images {
                 let _ = image_pub.publish(&img).await;

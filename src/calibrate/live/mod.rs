@@ -296,49 +296,15 @@ async fn session(
     on_event(&Event::Connected { master: opts.master_uri.clone() });
     let inbox = Arc::new(Mutex::new(Inbox::default()));
     let t = &opts.topics;
-    let sub_err = |topic: &str, e: roslibrust::ros1::NodeError| {
-        Error::runtime(format!("subscribing to {topic}"), e.to_string())
-            .with_hint("check the ROS master and the topic names (`rostopic list`)")
-    };
-    let mut tasks = Vec::new();
-    let mut color = nh.subscribe::<sensor_msgs::Image>(&t.color, 2).await.map_err(|e| sub_err(&t.color, e))?;
-    let b = inbox.clone();
-    tasks.push(tokio::spawn(async move {
-        while let Some(m) = color.next().await {
-            if let Ok(m) = m {
-                b.lock().expect("no task panics holding the inbox").file_image(m, Instant::now());
-            }
-        }
-    }));
-    let mut depth = nh.subscribe::<sensor_msgs::Image>(&t.depth, 2).await.map_err(|e| sub_err(&t.depth, e))?;
-    let b = inbox.clone();
-    tasks.push(tokio::spawn(async move {
-        while let Some(m) = depth.next().await {
-            if let Ok(m) = m {
-                b.lock().expect("no task panics holding the inbox").file_depth(m, Instant::now());
-            }
-        }
-    }));
-    let mut info =
-        nh.subscribe::<sensor_msgs::CameraInfo>(&t.camera_info, 1).await.map_err(|e| sub_err(&t.camera_info, e))?;
-    let b = inbox.clone();
-    tasks.push(tokio::spawn(async move {
-        while let Some(m) = info.next().await {
-            if let Ok(m) = m {
-                b.lock().expect("no task panics holding the inbox").file_info(m, Instant::now());
-            }
-        }
-    }));
-    let mut joints =
-        nh.subscribe::<sensor_msgs::JointState>(&t.joint_states, 100).await.map_err(|e| sub_err(&t.joint_states, e))?;
-    let b = inbox.clone();
-    tasks.push(tokio::spawn(async move {
-        while let Some(m) = joints.next().await {
-            if let Ok(m) = m {
-                let _ = b.lock().expect("no task panics holding the inbox").file_joints(&m, Instant::now());
-            }
-        }
-    }));
+    let tasks = vec![
+        file_into(&nh, &t.color, 2, &inbox, |b, m, at| b.file_image(m, at)).await?,
+        file_into(&nh, &t.depth, 2, &inbox, |b, m, at| b.file_depth(m, at)).await?,
+        file_into(&nh, &t.camera_info, 1, &inbox, |b, m, at| b.file_info(m, at)).await?,
+        file_into(&nh, &t.joint_states, 100, &inbox, |b, m: sensor_msgs::JointState, at| {
+            let _ = b.file_joints(&m, at);
+        })
+        .await?,
+    ];
     let publisher = match opts.mode {
         Mode::Drive { .. } => Some(drive::advertise(&nh, &t.joint_angles).await?),
         Mode::Manual => None,
@@ -382,6 +348,28 @@ async fn session(
     }
     drop(nh);
     result
+}
+
+/// Subscribes to `topic`; a task files each message into the inbox with `file`.
+async fn file_into<T: roslibrust::RosMessageType>(
+    nh: &NodeHandle,
+    topic: &str,
+    queue: usize,
+    inbox: &Arc<Mutex<Inbox>>,
+    file: fn(&mut Inbox, T, Instant),
+) -> Result<tokio::task::JoinHandle<()>> {
+    let mut sub = nh.subscribe::<T>(topic, queue).await.map_err(|e| {
+        Error::runtime(format!("subscribing to {topic}"), e.to_string())
+            .with_hint("check the ROS master and the topic names (`rostopic list`)")
+    })?;
+    let inbox = inbox.clone();
+    Ok(tokio::spawn(async move {
+        while let Some(m) = sub.next().await {
+            if let Ok(m) = m {
+                file(&mut inbox.lock().expect("no task panics holding the inbox"), m, Instant::now());
+            }
+        }
+    }))
 }
 
 /// Waits for a message on each input; an error names the silent topics. A SIGINT while
