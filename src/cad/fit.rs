@@ -192,6 +192,16 @@ pub fn fit_checks(kit: &Kit) -> Vec<FitCheck> {
 /// board's 2.7 mm hole plus a little the insert's knurl takes up when it is pressed in hot.
 const INSERT_OFFSET_MM: f64 = 0.3;
 
+/// Whether a heat-set insert of radius `r` has its bore at `at` (a vertical axis through it):
+/// empty round the axis to within the insert's play, and walled beyond it.
+fn insert_bore(mesh: &TriMesh, [x, y, z]: [f64; 3], r: f64) -> bool {
+    let bore = screw_passes(mesh, |d, a, s| [x + d * a, y + d * s, z], r - INSERT_OFFSET_MM);
+    bore && (0..8).all(|k| {
+        let t = k as f64 * std::f64::consts::TAU / 8.0;
+        mesh.contains([x + (r + 0.6) * t.cos(), y + (r + 0.6) * t.sin(), z])
+    })
+}
+
 /// The standoffs stand under the board's holes (the vendor's `jetson.holes_mm`, not the box's
 /// own `standoffs_mm`): the insert's bore is empty around each hole's axis and walled beyond it.
 fn standoffs_under_holes(kit: &Kit, l: &BoxLayout, mesh: &TriMesh) -> FitCheck {
@@ -204,12 +214,7 @@ fn standoffs_under_holes(kit: &Kit, l: &BoxLayout, mesh: &TriMesh) -> FitCheck {
         .iter()
         .filter(|&&hole| {
             let [x, y] = super::layout::board_to_box(&l.board, hole);
-            let bore = screw_passes(mesh, |d, a, s| [x + d * a, y + d * s, z], r - INSERT_OFFSET_MM);
-            let walled = (0..8).all(|k| {
-                let t = k as f64 * std::f64::consts::TAU / 8.0;
-                mesh.contains([x + (r + 0.6) * t.cos(), y + (r + 0.6) * t.sin(), z])
-            });
-            !(bore && walled)
+            !insert_bore(mesh, [x, y, z], r)
         })
         .map(|[x, y]| format!("[{x}, {y}]"))
         .collect();
@@ -363,12 +368,7 @@ fn lids_screw_down(kit: &Kit, l: &BoxLayout, box_mesh: &TriMesh, lids: &[&Manifo
             // The plate under the head, beside the hole.
             let beside = x + kit.lids.screw_clearance_mm / 2.0 + 1.0;
             let plate = solid_run(&lid_mesh, |z| [beside, y, z], top + kit.lids.thickness_mm + 1.0, top - 1.0);
-            let bore_ok =
-                screw_passes(box_mesh, |d, a, s| [x + d * a, y + d * s, top - 1.0], r_bore - INSERT_OFFSET_MM)
-                    && (0..8).all(|k| {
-                        let t = k as f64 * std::f64::consts::TAU / 8.0;
-                        box_mesh.contains([x + (r_bore + 0.6) * t.cos(), y + (r_bore + 0.6) * t.sin(), top - 1.0])
-                    });
+            let bore_ok = insert_bore(box_mesh, [x, y, top - 1.0], r_bore);
             let depth = free_run(box_mesh, |z| [x, y, z], top + 0.01, 0.0);
             let tip = screw - plate;
             let engagement = tip.min(insert);
@@ -545,18 +545,19 @@ fn camera_checks(kit: &Kit) -> Vec<FitCheck> {
 /// its 1.1 mm (3M's VHB 5952 is made for curved, irregular surfaces).
 const PAD_CONFORM_MM: f64 = 0.25;
 
-/// The saddle rests on Pepper's crown (the head's data, not the saddle's design radius): under
-/// a grid over the footprint, the gap from the mesh's underside to the crown's sphere equals
-/// the pad's thickness within what the foam takes up, and never goes below zero.
+/// The centre of the crown's sphere (the head's data: `head.crown_top_m`, `crown_radius_mm`) in
+/// Pepper's `Head` frame, mm.
+fn crown_centre_in_head(kit: &Kit) -> nalgebra::Point3<f64> {
+    let [tx, tz] = kit.head.crown_top_m.map(|v| v * 1000.0);
+    nalgebra::Point3::new(tx, 0.0, tz - kit.head.crown_radius_mm)
+}
+
 /// Both kinds of USB-C plug go into the camera with it on the mount and the mount on the head:
 /// each plug's body meets neither the mount nor Pepper's crown (the head's data, not the
 /// saddle's design).
 fn camera_plug_fits(kit: &Kit, l: &MountLayout, mount: &Manifold) -> FitCheck {
-    let h = &kit.head;
-    let [tx, tz] = h.crown_top_m.map(|v| v * 1000.0);
-    let to_mount = super::layout::mount_in_head_mm(kit).inverse();
-    let c = to_mount * nalgebra::Point3::new(tx, 0.0, tz - h.crown_radius_mm);
-    let crown = Manifold::sphere(h.crown_radius_mm, 160).translate(c.x, c.y, c.z);
+    let c = super::layout::mount_in_head_mm(kit).inverse() * crown_centre_in_head(kit);
+    let crown = Manifold::sphere(kit.head.crown_radius_mm, parts::SPHERE_SEGMENTS).translate(c.x, c.y, c.z);
     let blocked: Vec<String> = super::layout::camera_usb_plugs(kit, l)
         .iter()
         .filter_map(|(name, boxes)| {
@@ -579,10 +580,12 @@ fn camera_plug_fits(kit: &Kit, l: &MountLayout, mount: &Manifold) -> FitCheck {
     )
 }
 
+/// The saddle rests on Pepper's crown (the head's data, not the saddle's design radius): under
+/// a grid over the footprint, the gap from the mesh's underside to the crown's sphere equals
+/// the pad's thickness within what the foam takes up, and never goes below zero.
 fn saddle_on_crown(kit: &Kit, l: &MountLayout, mesh: &TriMesh) -> FitCheck {
     let h = &kit.head;
-    let [tx, tz] = h.crown_top_m.map(|v| v * 1000.0);
-    let centre = nalgebra::Point3::new(tx, 0.0, tz - h.crown_radius_mm);
+    let centre = crown_centre_in_head(kit);
     let to_head = super::layout::mount_in_head_mm(kit);
     let f = &l.saddle_footprint;
     let keep_out = kit.mount.tripod_counterbore_diameter_mm / 2.0 + 1.0;

@@ -11,7 +11,7 @@ use crate::kit::Kit;
 /// Facets on a full circle.
 const SEGMENTS: u32 = 48;
 /// Segments around the crown's sphere: its facets stay within 0.02 mm of a 105 mm sphere.
-const SPHERE_SEGMENTS: u32 = 160;
+pub const SPHERE_SEGMENTS: u32 = 160;
 
 /// The printed parts, in build order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
