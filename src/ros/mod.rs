@@ -21,3 +21,19 @@ pub mod replay;
 pub mod settings;
 pub mod status_file;
 pub mod sync;
+
+/// Runs one ROS session (`what` names it in errors) on its own tokio runtime, then gives its
+/// tasks 300 ms to finish: shared by the live node and `calibrate --ros`.
+pub fn block_on<T>(
+    what: &str,
+    session: impl std::future::Future<Output = crate::error::Result<T>>,
+) -> crate::error::Result<T> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| crate::error::Error::runtime(format!("starting {what}'s runtime"), e.to_string()))?;
+    let result = runtime.block_on(session);
+    runtime.shutdown_timeout(std::time::Duration::from_millis(300));
+    result
+}

@@ -595,14 +595,7 @@ pub fn run(
     stop: Arc<AtomicBool>,
     reports: Reports<'_>,
 ) -> Result<Status> {
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .map_err(|e| Error::runtime("starting the ROS node's runtime", e.to_string()))?;
-    let result = runtime.block_on(run_async(opts, detector, stop, reports));
-    runtime.shutdown_timeout(Duration::from_millis(300));
-    result
+    super::block_on("the ROS node", run_async(opts, detector, stop, reports))
 }
 
 async fn run_async(

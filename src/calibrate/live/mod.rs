@@ -265,14 +265,7 @@ pub fn collect(
     stop: &AtomicBool,
     on_event: &mut dyn FnMut(&Event),
 ) -> Result<Collected> {
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .map_err(|e| Error::runtime("starting the ROS session's runtime", e.to_string()))?;
-    let result = runtime.block_on(session(opts, measurer, stop, on_event));
-    runtime.shutdown_timeout(Duration::from_millis(300));
-    result
+    crate::ros::block_on("the ROS session", session(opts, measurer, stop, on_event))
 }
 
 fn no_master(uri: &str, why: impl std::fmt::Display) -> Error {
