@@ -29,6 +29,18 @@ pub enum View {
     Exploded,
 }
 
+impl View {
+    pub const ALL: [View; 2] = [View::Open, View::Exploded];
+
+    /// The picture's file stem in the docs (`assembly.png`, `exploded.png`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            View::Open => "assembly",
+            View::Exploded => "exploded",
+        }
+    }
+}
+
 /// The meshes of the picture and their colours, in the box frame.
 pub fn scene(kit: &Kit, view: View) -> Vec<(TriMesh, [f32; 3])> {
     let l = BoxLayout::new(kit);

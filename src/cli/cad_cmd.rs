@@ -243,7 +243,8 @@ fn preview(args: PreviewArgs, out: &Output) -> Result<()> {
         out.record(&serde_json::json!({"part": part.name.as_str(), "preview": path}));
         out.text(format!("{:<13} {}", part.name.as_str(), path.display()));
     }
-    for (name, view) in [("assembly", cad::assembly::View::Open), ("exploded", cad::assembly::View::Exploded)] {
+    for view in cad::assembly::View::ALL {
+        let name = view.as_str();
         let img = cad::assembly::render(&kit, view, args.width, args.height);
         let path = args.out.join(format!("{name}.png"));
         super::images::write_atomic(&img, &path)?;

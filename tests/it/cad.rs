@@ -370,8 +370,8 @@ fn the_preview_pictures_in_the_docs_are_what_the_renderer_makes() {
         let share = filled as f64 / (fresh.width() * fresh.height()) as f64;
         assert!((0.1..0.9).contains(&share), "{}: {share:.2}", part.name.as_str());
     }
-    for (name, view) in [("assembly", cad::assembly::View::Open), ("exploded", cad::assembly::View::Exploded)] {
-        let path = root().join(cad::PREVIEW_DIR).join(format!("{name}.png"));
+    for view in cad::assembly::View::ALL {
+        let path = root().join(cad::PREVIEW_DIR).join(format!("{}.png", view.as_str()));
         let committed = image::open(&path)
             .unwrap_or_else(|e| panic!("{}: {e} (run `pepper-kit cad preview`)", path.display()))
             .to_rgb8();
