@@ -12,12 +12,14 @@
 //! - [`assembly`]: the kit put together (the bought parts in the box, an exploded view).
 
 pub mod assembly;
+pub mod csg;
 pub mod fit;
 pub mod layout;
 pub mod mesh;
 pub mod parts;
 pub mod preview;
 pub mod slicer;
+pub mod step;
 pub mod threemf;
 
 use std::path::{Path, PathBuf};
@@ -36,6 +38,31 @@ pub const STL_DIR: &str = "cad/stl";
 /// Where the parts' preview pictures for the docs are kept.
 pub const PREVIEW_DIR: &str = "docs/img";
 
+/// A scratch folder under the system's temporary folder, removed with everything in it when
+/// dropped (for the slicer's G-code and Open CASCADE's script and STEP file).
+pub(crate) struct ScratchDir(PathBuf);
+
+impl ScratchDir {
+    pub(crate) fn new(what: &str) -> Result<ScratchDir> {
+        use std::sync::atomic::{AtomicU64, Ordering};
+        static N: AtomicU64 = AtomicU64::new(0);
+        let n = N.fetch_add(1, Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("pepper-kit-{what}-{}-{n}", std::process::id()));
+        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        Ok(ScratchDir(dir))
+    }
+
+    pub(crate) fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for ScratchDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 /// One generated part.
 #[derive(Clone, Debug)]
 pub struct BuiltPart {
@@ -53,6 +80,10 @@ impl BuiltPart {
 
     pub fn file_name_3mf(&self) -> String {
         format!("{}.3mf", self.name.as_str())
+    }
+
+    pub fn file_name_step(&self) -> String {
+        format!("{}.step", self.name.as_str())
     }
 }
 
@@ -96,6 +127,9 @@ pub struct PartReport {
     pub solid_mass_g: f64,
     /// Whether the file is what the kit generates now.
     pub up_to_date: bool,
+    /// The part's STEP file next to it, when there is one: whether it was built from the same
+    /// STL (by the SHA-256 its header records).
+    pub step_up_to_date: Option<bool>,
     pub mesh: MeshReport,
     pub ok: bool,
     pub problems: Vec<String>,
@@ -118,6 +152,15 @@ pub fn check_dir(kit: &Kit, dir: &Path) -> Result<Vec<PartReport>> {
         if !up_to_date {
             problems.push("differs from what the kit generates now (run `cad build`)".to_string());
         }
+        let step_file = dir.join(part.file_name_step());
+        let step_up_to_date = match std::fs::read_to_string(&step_file) {
+            Ok(text) => Some(step::recorded_stl_sha256(&text) == Some(step::stl_sha256(&part.stl).as_str())),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+            Err(e) => return Err(Error::io(&step_file, e)),
+        };
+        if step_up_to_date == Some(false) {
+            problems.push(format!("{} was not built from this STL (run `cad build --step`)", step_file.display()));
+        }
         let bbox_mm = [0, 1, 2].map(|i| report.bbox_max[i] - report.bbox_min[i]);
         out.push(PartReport {
             part: part.name.as_str().to_string(),
@@ -126,6 +169,7 @@ pub fn check_dir(kit: &Kit, dir: &Path) -> Result<Vec<PartReport>> {
             bbox_mm,
             solid_mass_g: report.volume_mm3 / 1000.0 * kit.printer.filament_density_g_cm3,
             up_to_date,
+            step_up_to_date,
             ok: problems.is_empty(),
             problems,
             mesh: report,

@@ -99,8 +99,8 @@ pub fn settings(kit: &Kit) -> Vec<(&'static str, String)> {
 /// Slices `stl` with the kit's printer settings.
 pub fn slice(kit: &Kit, stl: &Path) -> Result<SliceResult> {
     let p = &kit.printer;
-    let dir = tempfile_dir()?;
-    let gcode = dir.join("part.gcode");
+    let dir = super::ScratchDir::new("slice")?;
+    let gcode = dir.path().join("part.gcode");
     let mut command = Command::new(PRUSA_SLICER);
     command.arg("--export-gcode");
     for (key, value) in settings(kit) {
@@ -116,7 +116,6 @@ pub fn slice(kit: &Kit, stl: &Path) -> Result<SliceResult> {
             Error::runtime(PRUSA_SLICER, e.to_string()).with_hint("install it: apt-get install prusa-slicer")
         })?;
     let text = std::fs::read_to_string(&gcode).unwrap_or_default();
-    let _ = std::fs::remove_dir_all(&dir);
     if !output.status.success() || text.is_empty() {
         let err = String::from_utf8_lossy(&output.stderr);
         let last: Vec<&str> = err.lines().filter(|l| !l.contains("[trace]")).collect();
@@ -128,18 +127,6 @@ pub fn slice(kit: &Kit, stl: &Path) -> Result<SliceResult> {
     let stl_bytes = std::fs::read(stl).map_err(|e| Error::io(stl, e))?;
     parse_gcode_summary(&text, &fingerprint(&stl_bytes))
         .ok_or_else(|| Error::runtime(PRUSA_SLICER, "no filament/time summary in the G-code"))
-}
-
-fn tempfile_dir() -> Result<std::path::PathBuf> {
-    let dir = std::env::temp_dir().join(format!("pepper-kit-slice-{}-{}", std::process::id(), unique()));
-    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    Ok(dir)
-}
-
-fn unique() -> u64 {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static N: AtomicU64 = AtomicU64::new(0);
-    N.fetch_add(1, Ordering::Relaxed)
 }
 
 /// Reads the `; filament used [...] = ...` and `; estimated printing time (normal mode) = ...`

@@ -14,7 +14,8 @@ use crate::kit::Kit;
 
 #[derive(Debug, Subcommand)]
 pub enum CadCommand {
-    /// Generate the STL and 3MF (with the print settings) files of every printed part.
+    /// Generate the STL and 3MF (with the print settings) files of every printed part, and STEP
+    /// with --step.
     Build(BuildArgs),
     /// Check STL files: closed 2-manifold, one shell, volume, mass, up to date; and the fit checks.
     Check(CheckArgs),
@@ -82,6 +83,10 @@ pub struct BuildArgs {
     /// Also slice each part with prusa-slicer and keep filament use and print time in DIR/print.json.
     #[arg(long)]
     pub slice: bool,
+    /// Also write each part as an exact solid in a STEP file, built by Open CASCADE (Debian's
+    /// occt-draw and libocct-draw-dev).
+    #[arg(long)]
+    pub step: bool,
 }
 
 #[derive(Debug, Args)]
@@ -171,6 +176,13 @@ fn build(args: BuildArgs, out: &Output) -> Result<()> {
         } else {
             print.current(part.name.as_str(), &part.stl).cloned()
         };
+        let step = if args.step {
+            let csg = cad::parts::print_csg(&kit, part.name);
+            let file = args.out.join(part.file_name_step());
+            Some(cad::step::write_step(&csg, part.name.as_str(), &file, &cad::step::stl_sha256(&part.stl))?)
+        } else {
+            None
+        };
         out.record(&serde_json::json!({
             "part": part.name.as_str(),
             "file": path,
@@ -179,14 +191,16 @@ fn build(args: BuildArgs, out: &Output) -> Result<()> {
             "volume_mm3": report.volume_mm3,
             "closed": report.ok(),
             "slice": sliced,
+            "step": step,
         }));
         out.text(format!(
-            "{:<13} {:>6} triangles {:>9.0} mm^3  {}{}",
+            "{:<13} {:>6} triangles {:>9.0} mm^3  {}{}{}",
             part.name.as_str(),
             report.triangles,
             report.volume_mm3,
             path.display(),
-            sliced.map(|s| format!("  {:.1} g, {} min", s.filament_g, s.print_time_s / 60)).unwrap_or_default()
+            sliced.map(|s| format!("  {:.1} g, {} min", s.filament_g, s.print_time_s / 60)).unwrap_or_default(),
+            step.map(|s| format!("  STEP: {} faces, exact {:.0} mm^3", s.faces, s.volume_mm3)).unwrap_or_default()
         ));
     }
     if args.slice {

@@ -490,3 +490,135 @@ fn the_cameras_usb_c_plug_goes_in_on_the_mount_on_the_head() {
     let c = f.iter().find(|c| c.name == "camera_plug_fits").unwrap();
     assert!(!c.ok && c.detail.contains("right-angle") && !c.detail.contains("straight"), "{}", c.detail);
 }
+
+/// What Open CASCADE's STEP reader makes of a file, as a CAD program would open it.
+#[derive(Debug)]
+struct StepRead {
+    valid: bool,
+    solids: usize,
+    volume: f64,
+    /// xmin, ymin, zmin, xmax, ymax, zmax.
+    bbox: [f64; 6],
+}
+
+fn occt_read(step: &Path) -> StepRead {
+    require_tool("occt-draw", "occt-draw libocct-draw-dev");
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("read.tcl");
+    std::fs::write(
+        &script,
+        format!(
+            "pload MODELING DATAEXCHANGE\nstepread {{{}}} a *\n\
+             if {{[string match \"*seems to be valid*\" [checkshape a_1]]}} {{ puts READ_VALID }}\n\
+             puts [nbshapes a_1]\n\
+             puts \"READ_VOLUME [lindex [vprops a_1] 2]\"\n\
+             puts \"READ_BBOX [bounding a_1 -optimal]\"\nexit\n",
+            step.display()
+        ),
+    )
+    .unwrap();
+    let o = Command::new("occt-draw").arg("-b").arg("-f").arg(&script).output().unwrap();
+    let text = stdout(&o);
+    let value = |key: &str| {
+        text.lines().find_map(|l| l.strip_prefix(key)).unwrap_or_else(|| panic!("no {key} in:\n{text}")).trim()
+    };
+    let bbox: Vec<f64> = value("READ_BBOX ").split_whitespace().map(|v| v.parse().unwrap()).collect();
+    StepRead {
+        valid: text.lines().any(|l| l.trim() == "READ_VALID"),
+        solids: text
+            .lines()
+            .find_map(|l| l.trim().strip_prefix("SOLID").and_then(|r| r.trim().strip_prefix(':')))
+            .unwrap_or_else(|| panic!("no solid count in:\n{text}"))
+            .trim()
+            .parse()
+            .unwrap(),
+        volume: value("READ_VOLUME ").parse().unwrap(),
+        bbox: bbox.try_into().unwrap(),
+    }
+}
+
+#[test]
+fn the_committed_step_files_are_exact_solids_of_the_stl_files() {
+    let kit = Kit::builtin();
+    let committed = root().join(cad::STL_DIR);
+    for part in cad::build_all(&kit) {
+        let step = committed.join(part.file_name_step());
+        let text = std::fs::read_to_string(&step).unwrap_or_else(|e| panic!("{}: {e}", step.display()));
+        assert_eq!(
+            cad::step::recorded_stl_sha256(&text),
+            Some(cad::step::stl_sha256(&part.stl).as_str()),
+            "{} is out of date: run `pepper-kit cad build --slice --step`",
+            step.display()
+        );
+        // Open CASCADE reads one valid solid with the STL's volume (admesh's, on the 48-facet
+        // circles and the 160-segment sphere: within 0.3 %) and its bounding box.
+        let read = occt_read(&step);
+        let stl = admesh(&committed.join(part.file_name()));
+        assert!(read.valid && read.solids == 1, "{}: {read:?}", step.display());
+        let rel = (read.volume - stl.volume).abs() / stl.volume;
+        assert!(rel < 0.003, "{}: STEP {} mm^3, STL {} mm^3", step.display(), read.volume, stl.volume);
+        let (lo, hi) = part.mesh.bbox();
+        for i in 0..3 {
+            assert!(
+                (read.bbox[i] - lo[i]).abs() < 0.05 && (read.bbox[i + 3] - hi[i]).abs() < 0.05,
+                "{read:?} vs {lo:?} {hi:?}"
+            );
+        }
+        // Exact circles and spheres, not facets: a cylindrical face for each standoff and boss
+        // and each of their bores, the crown's sphere under the mount.
+        let count = |entity: &str| text.matches(entity).count();
+        match part.name {
+            PartName::Box => {
+                let l = cad::layout::BoxLayout::new(&kit);
+                let round = l.standoffs.len() + l.lid_jetson.screws.len() + l.lid_battery.screws.len();
+                assert!(count("CYLINDRICAL_SURFACE(") >= 2 * round, "{} cylinders", count("CYLINDRICAL_SURFACE("));
+            }
+            PartName::CameraMount => assert_eq!(count("SPHERICAL_SURFACE("), 1),
+            PartName::LidJetson | PartName::LidBattery => assert!(count("CYLINDRICAL_SURFACE(") >= 4),
+        }
+        assert_eq!(count("FACETED_BREP"), 0);
+    }
+}
+
+#[test]
+fn cad_check_names_a_step_file_built_from_another_kit() {
+    let (dir, other) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (d, o) = (dir.path().to_str().unwrap(), other.path().to_str().unwrap());
+    let built = run(&["--json", "cad", "build", "--step", "--out", d]);
+    assert!(built.status.success(), "{}", stderr(&built));
+    let lid_volume = |lines: &[serde_json::Value]| {
+        lines.iter().find(|l| l["part"] == "lid_jetson").unwrap()["step"]["volume_mm3"].as_f64().unwrap()
+    };
+    let before = lid_volume(&json_lines(&built));
+    assert_eq!(code(&run(&["cad", "check", d])), 0);
+    // Wider screw holes in the lids: a different solid, and a stale STEP file once copied in.
+    let changed = run(&["--json", "cad", "build", "--step", "--out", o, "--set", "lids.screw_clearance_mm=4.0"]);
+    assert!(changed.status.success(), "{}", stderr(&changed));
+    let after = lid_volume(&json_lines(&changed));
+    assert!(
+        before - after > 4.0 * 3.0 * std::f64::consts::PI / 4.0 * (4.0f64.powi(2) - 3.4f64.powi(2)) * 0.9,
+        "{before} -> {after}"
+    );
+    std::fs::copy(other.path().join("lid_jetson.step"), dir.path().join("lid_jetson.step")).unwrap();
+    let checked = run(&["cad", "check", d]);
+    assert_eq!(code(&checked), 1, "{}", stdout(&checked));
+    assert!(stdout(&checked).contains("lid_jetson.step was not built from this STL"), "{}", stdout(&checked));
+}
+
+#[test]
+fn cad_build_step_without_open_cascade_says_what_to_install_and_writes_no_step_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_pepper-kit"))
+        .args(["cad", "build", "--step", "--out"])
+        .arg(dir.path())
+        .current_dir(root())
+        .env("PATH", dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(code(&o), 3, "{}", stderr(&o));
+    assert!(stderr(&o).contains("occt-draw") && stderr(&o).contains("apt-get install occt-draw"), "{}", stderr(&o));
+    let steps = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension() == Some("step".as_ref()));
+    assert_eq!(steps.count(), 0);
+}
