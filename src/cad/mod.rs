@@ -3,7 +3,8 @@
 //! description with manifold-rs (watertight booleans) and written as binary STL in mm.
 //!
 //! - [`layout`]: where everything goes, as numbers (and the camera's nominal pose);
-//! - [`parts`]: the solids;
+//! - [`parts`]: the solids, as [`csg`] trees of primitives and booleans;
+//! - [`step`]: the same trees as exact solids in STEP files (Open CASCADE);
 //! - [`mesh`]: meshes, STL, and the closed-2-manifold checks;
 //! - [`fit`]: fit checks on the solids;
 //! - [`slicer`]: PrusaSlicer's filament use and print time, and the print settings;
