@@ -147,6 +147,7 @@ pub fn fit_checks(kit: &Kit) -> Vec<FitCheck> {
         ),
     ));
     out.push(battery_lifts_out(kit, &l, &box_s));
+    out.push(battery_held_down(kit, &l, &box_mesh, &lid_b));
     out.push(switch_fits(kit, &l, &box_s, &box_mesh, &lid_b));
     out.push(lids_screw_down(kit, &l, &box_mesh, &[&lid_j, &lid_b]));
 
@@ -346,6 +347,58 @@ fn switch_fits(kit: &Kit, l: &BoxLayout, box_s: &Manifold, mesh: &TriMesh, lid: 
 /// (measured on the lid), its tip engages the BOM's insert by at least three pitches without
 /// reaching the bottom of the insert's bore (measured on the box), and the bore holds the
 /// insert.
+/// The battery is held down on a robot that moves: the lid's foam pad (lids.battery_pad_mm) is
+/// squeezed within lids.battery_pad_squeeze by every pack height of battery.height_range_mm.
+/// The floor is measured on the box mesh and the lid's underside on the lid mesh, at points
+/// across the pack's top; each must have plate above it for the pad to stick to (no vent).
+fn battery_held_down(kit: &Kit, l: &BoxLayout, box_mesh: &TriMesh, lid: &Manifold) -> FitCheck {
+    let lid_mesh = TriMesh::from_manifold(lid);
+    let b = &l.battery;
+    let [low, high] = kit.battery.height_range_mm;
+    let pad = kit.lids.battery_pad_mm;
+    let [least, most] = kit.lids.battery_pad_squeeze;
+    let mid_z = (b.min[2] + b.max[2]) / 2.0;
+    let ceiling = l.body.max[2] + kit.lids.thickness_mm + 1.0;
+    let (mut gaps, mut bare) = (Vec::new(), Vec::new());
+    // A 3 x 3 grid over the pack's top, 5 mm in from its edges.
+    for fx in [0.0, 0.5, 1.0] {
+        for fy in [0.0, 0.5, 1.0] {
+            let x = b.min[0] + 5.0 + fx * (b.size()[0] - 10.0);
+            let y = b.min[1] + 5.0 + fy * (b.size()[1] - 10.0);
+            let floor = mid_z - free_run(box_mesh, |z| [x, y, z], mid_z, 0.0);
+            let up = free_run(&lid_mesh, |z| [x, y, z], mid_z, ceiling);
+            if mid_z + up >= ceiling - PROBE_STEP_MM {
+                bare.push(format!("[{x:.0}, {y:.0}]"));
+            } else {
+                gaps.push(mid_z + up - floor);
+            }
+        }
+    }
+    if !bare.is_empty() {
+        return check(
+            "battery_held_down",
+            false,
+            format!("no lid over the battery at {} for the foam pad to stick to", bare.join(", ")),
+        );
+    }
+    // The pad meets the pack first where the lid comes lowest.
+    let gap = gaps.iter().copied().fold(f64::INFINITY, f64::min);
+    let squeeze = |h: f64| (pad - (gap - h)) / pad;
+    let (loose, tight) = (squeeze(low), squeeze(high));
+    let ok = loose >= least && tight <= most;
+    check(
+        "battery_held_down",
+        ok,
+        format!(
+            "{gap:.1} mm from the floor to the battery lid: the {pad} mm foam pad is squeezed {:.0} % by a {low} mm pack to {:.0} % by a {high} mm one (lids.battery_pad_squeeze {:.0}-{:.0} %)",
+            loose * 100.0,
+            tight * 100.0,
+            least * 100.0,
+            most * 100.0
+        ),
+    )
+}
+
 fn lids_screw_down(kit: &Kit, l: &BoxLayout, box_mesh: &TriMesh, lids: &[&Manifold]) -> FitCheck {
     let top = l.body.max[2];
     let screw = bom_screw_length(kit, "M3 x ", "lids");

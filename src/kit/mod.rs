@@ -169,6 +169,9 @@ pub struct Battery {
     pub capacity_worst_fraction: f64,
     /// Pack `[x, y, z]`.
     pub size_mm: [f64; 3],
+    /// The heights `[lowest, highest]` of the packs sold as this one: the lid's foam pad must
+    /// hold any of them.
+    pub height_range_mm: [f64; 2],
 }
 
 impl Battery {
@@ -319,6 +322,11 @@ pub struct LidParams {
     pub battery_vent_slot_count: u32,
     /// The hole for each M3 lid screw, through the plate over a corner boss.
     pub screw_clearance_mm: f64,
+    /// The foam pad stuck under the battery lid over the battery (BOM), uncompressed.
+    pub battery_pad_mm: f64,
+    /// How far the pad may be squeezed `[least, most]`, as fractions of its thickness: less
+    /// leaves the battery loose, more sets the foam for good.
+    pub battery_pad_squeeze: [f64; 2],
 }
 
 /// Anything else that is bought.

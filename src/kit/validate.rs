@@ -294,6 +294,18 @@ pub(super) fn problems(kit: &Kit) -> Vec<String> {
     p.positive("lids.lip_wall_mm", l.lip_wall_mm);
     p.positive("lids.vent_slot_width_mm", l.vent_slot_width_mm);
     p.positive("lids.screw_clearance_mm", l.screw_clearance_mm);
+    p.positive("lids.battery_pad_mm", l.battery_pad_mm);
+    let [least, most] = l.battery_pad_squeeze;
+    p.check(0.0 < least && least < most && most < 1.0, || {
+        format!("lids.battery_pad_squeeze = [{least}, {most}]: must be fractions with 0 < least < most < 1")
+    });
+    let [low, high] = kit.battery.height_range_mm;
+    p.check(0.0 < low && low <= kit.battery.size_mm[2] && kit.battery.size_mm[2] <= high, || {
+        format!(
+            "battery.height_range_mm = [{low}, {high}]: must hold the pack's own height ({} mm, battery.size_mm)",
+            kit.battery.size_mm[2]
+        )
+    });
 
     p.positive("mass_limits.head_g", kit.mass_limits.head_g);
     p.positive("mass_limits.back_g", kit.mass_limits.back_g);

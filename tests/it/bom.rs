@@ -102,10 +102,11 @@ fn the_mass_on_the_head_and_the_back_is_summed_per_place() {
     // = 77.2 g, plus the printed mount. Back: Jetson 176, battery 185, converter 60, SSD 8,
     // fuse 6, switch 5, XT60 10, DC cable 10, USB cable 30, Ethernet 20, 4 x M2.5 0.5, 4 x M2.5
     // insert 0.3, 8 x M3x8 0.8, 8 x M3 insert 0.5, strap 15,
-    // cell alarm 10, 16 AWG wire 15, heat-shrink 3 = 566.6 g, plus the box and lids. The charger,
+    // cell alarm 10, 16 AWG wire 15, heat-shrink 3, battery's foam pad 4.5 = 571.1 g, plus the
+    // box and lids. The charger,
     // its supply and the bag stay off the robot.
     assert!((m["head_g"].as_f64().unwrap() - printed_mass(&b, "head") - 77.2).abs() < 1e-6, "{m}");
-    assert!((m["back_g"].as_f64().unwrap() - printed_mass(&b, "back") - 566.6).abs() < 1e-6, "{m}");
+    assert!((m["back_g"].as_f64().unwrap() - printed_mass(&b, "back") - 571.1).abs() < 1e-6, "{m}");
     assert!(printed_mass(&b, "head") > 5.0 && printed_mass(&b, "back") > 50.0, "the printed parts are counted");
     assert_eq!(m["head_limit_g"], 250.0);
     assert_eq!(m["within_limits"], true);

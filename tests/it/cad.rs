@@ -622,3 +622,23 @@ fn cad_build_step_without_open_cascade_says_what_to_install_and_writes_no_step_f
         .filter(|e| e.as_ref().unwrap().path().extension() == Some("step".as_ref()));
     assert_eq!(steps.count(), 0);
 }
+
+#[test]
+fn the_battery_is_held_down_by_the_foam_pad_for_every_pack_height() {
+    // By hand, on the meshes: 37.0 mm from the floor to the lid, so 12 mm over the 25 mm pack;
+    // the 15 mm pad is squeezed (15 - (37 - 24)) / 15 = 13 % by a 24 mm pack and
+    // (15 - (37 - 27)) / 15 = 33 % by a 27 mm one, within 10-50 %.
+    let kit = Kit::builtin();
+    let held = fit::fit_checks(&kit).into_iter().find(|c| c.name == "battery_held_down").unwrap();
+    assert!(
+        held.ok && held.detail.contains("37.0 mm") && held.detail.contains("13 %") && held.detail.contains("33 %"),
+        "{}",
+        held.detail
+    );
+    // A thinner pad leaves the thinnest packs loose; a pack thicker than the range crushes it.
+    assert_eq!(failing_fit_checks(&["lids.battery_pad_mm=10.0"]), ["battery_held_down"]);
+    assert_eq!(failing_fit_checks(&["battery.height_range_mm=[24.0, 30.0]"]), ["battery_held_down"]);
+    // So is the box changing round the same pad: taller standoffs on the Jetson's side raise
+    // the lid out of the pad's reach.
+    assert_eq!(failing_fit_checks(&["box.standoff_height_mm=9.0"]), ["battery_held_down"]);
+}
