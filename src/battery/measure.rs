@@ -24,13 +24,23 @@ pub struct Sample {
     /// (`currN_crit_alarm`, `currN_max_alarm`): what trips the module's over-current throttling.
     pub crit_alarm: bool,
     pub warn_alarm: bool,
+    /// The module's over-current throttling event counters OC1-OC3 since boot
+    /// (`soctherm_oc`'s `ocN_event_cnt`), when the kernel has them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub oc_events: Option<[u64; 3]>,
 }
 
-/// A line of the on-device sampler: `EPOCH_S MILLIVOLTS MILLIAMPS CRIT WARN`.
+/// A line of the on-device sampler: `EPOCH_S MILLIVOLTS MILLIAMPS CRIT WARN OC1 OC2 OC3` (the
+/// counters `-` when missing).
 pub fn parse_sampler_line(line: &str) -> Option<(f64, Sample)> {
     let f: Vec<&str> = line.split_whitespace().collect();
-    let [t, mv, ma, crit, warn] = f[..] else { return None };
+    let [t, mv, ma, crit, warn, oc1, oc2, oc3] = f[..] else { return None };
     let (t, mv, ma): (f64, f64, f64) = (t.parse().ok()?, mv.parse().ok()?, ma.parse().ok()?);
+    let oc_events = [oc1, oc2, oc3].map(|c| c.parse::<u64>().ok());
+    let oc_events = match oc_events {
+        [Some(a), Some(b), Some(c)] => Some([a, b, c]),
+        _ => None,
+    };
     Some((
         t,
         Sample {
@@ -39,8 +49,43 @@ pub fn parse_sampler_line(line: &str) -> Option<(f64, Sample)> {
             volts: Some(mv / 1000.0),
             crit_alarm: crit.trim() == "1",
             warn_alarm: warn.trim() == "1",
+            oc_events,
         },
     ))
+}
+
+/// A moment the module throttled: an over-current event counter went up between two samples.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Throttle {
+    pub t_s: f64,
+    /// 1, 2 or 3: the counter `ocN_event_cnt`.
+    pub counter: usize,
+    pub events: u64,
+    /// The rail at that sample.
+    pub power_w: f64,
+    pub volts: Option<f64>,
+}
+
+/// The throttling moments in `samples`, with the power and voltage of the sample that saw them.
+pub fn throttles(samples: &[Sample]) -> Vec<Throttle> {
+    let mut out = Vec::new();
+    for w in samples.windows(2) {
+        let (Some(a), Some(b)) = (w[0].oc_events, w[1].oc_events) else { continue };
+        for i in 0..3 {
+            // A counter that goes down was reset (a reboot between samples cannot happen in
+            // one command, but a driver reload can): no events counted.
+            if b[i] > a[i] {
+                out.push(Throttle {
+                    t_s: w[1].t_s,
+                    counter: i + 1,
+                    events: b[i] - a[i],
+                    power_w: w[1].power_w,
+                    volts: w[1].volts,
+                });
+            }
+        }
+    }
+    out
 }
 
 /// The sampler's lines as samples, timed from the first.
@@ -89,7 +134,7 @@ pub fn parse_tegrastats(text: &str, interval_s: f64) -> (Vec<Sample>, usize) {
         };
         // A log across midnight: the stamps wrap at 86400 s.
         let t = if stamped { (stamps[i].unwrap_or(0.0) - t0).rem_euclid(86400.0) } else { i as f64 * interval_s };
-        out.push(Sample { t_s: t, power_w, volts: None, crit_alarm: false, warn_alarm: false });
+        out.push(Sample { t_s: t, power_w, volts: None, crit_alarm: false, warn_alarm: false, oc_events: None });
     }
     (out, skipped)
 }
@@ -110,6 +155,11 @@ pub struct Stats {
     /// Samples with the critical / warning current alert raised.
     pub crit_alarms: usize,
     pub warn_alarms: usize,
+    /// Over-current throttling events OC1-OC3 during the sampling; `None` when not counted (a
+    /// tegrastats log, or a kernel without `soctherm_oc`).
+    pub oc_events: Option<[u64; 3]>,
+    /// The lowest rail voltage at a sample that saw a throttling event.
+    pub throttle_min_v: Option<f64>,
 }
 
 /// The `p`-th percentile (0-100) of sorted `v`, by the nearest-rank method.
@@ -141,6 +191,13 @@ pub fn summarise(samples: &[Sample]) -> Option<Stats> {
         min_v: samples.iter().filter_map(|s| s.volts).min_by(f64::total_cmp),
         crit_alarms: samples.iter().filter(|s| s.crit_alarm).count(),
         warn_alarms: samples.iter().filter(|s| s.warn_alarm).count(),
+        oc_events: samples.iter().all(|s| s.oc_events.is_some()).then(|| {
+            throttles(samples).iter().fold([0; 3], |mut acc, t| {
+                acc[t.counter - 1] += t.events;
+                acc
+            })
+        }),
+        throttle_min_v: throttles(samples).iter().filter_map(|t| t.volts).min_by(f64::total_cmp),
     })
 }
 
@@ -167,6 +224,11 @@ pub struct Prediction {
     pub margin_min: f64,
     /// The worst case lasts the required minutes plus the margin.
     pub passes: bool,
+    /// The module throttled while it was sampled (over-current events): the measured power is
+    /// then below what the load asks for, and the check fails. Says whether VDD_IN sagged at
+    /// those moments (the supply or its cable) or held (the load over the power mode's limit).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub throttled: Option<String>,
     /// The pack voltage never reaches the Jetson: a sagging VDD_IN is the converter's output
     /// (or the cable) dropping, with the rail's minimum and the converter's set voltage.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -209,6 +271,20 @@ pub fn predict(kit: &Kit, stats: &Stats, margin_min: f64) -> Prediction {
             kit.dcdc.output_v
         )
     });
+    let sag = kit.dcdc.output_v * SAG_FRACTION;
+    let throttled = stats.oc_events.filter(|e| e.iter().sum::<u64>() > 0).map(|[oc1, oc2, oc3]| {
+        let cause = match stats.throttle_min_v {
+            Some(v) if v < sag => format!(
+                "VDD_IN was down to {v:.2} V when it did: the supply or its cable, not the load (a sagging input \
+                 draws more current for the same power, which looks like over-current)"
+            ),
+            _ => "VDD_IN held up: the load is over the power mode's current limit (choose a lower mode)".to_string(),
+        };
+        format!(
+            "the module throttled while sampled (over-current events OC1 {oc1}, OC2 {oc2}, OC3 {oc3}), so it drew less \
+             than the load asks for; {cause}"
+        )
+    });
     Prediction {
         nominal_load_w,
         worst_load_w,
@@ -217,7 +293,8 @@ pub fn predict(kit: &Kit, stats: &Stats, margin_min: f64) -> Prediction {
         worst_runtime_min,
         required_min,
         margin_min,
-        passes: worst_runtime_min >= required_min + margin_min,
+        passes: worst_runtime_min >= required_min + margin_min && throttled.is_none(),
+        throttled,
         under_voltage,
     }
 }
@@ -248,9 +325,36 @@ mod tests {
 
     #[test]
     fn sampler_lines() {
-        let (t, s) = parse_sampler_line("1765000000.250000000 19008 420 0 1").unwrap();
+        let (t, s) = parse_sampler_line("1765000000.250000000 19008 420 0 1 - - -").unwrap();
         assert_eq!(t, 1765000000.25);
         assert!((s.power_w - 7.98336).abs() < 1e-9 && s.volts == Some(19.008) && !s.crit_alarm && s.warn_alarm);
-        assert!(parse_sampler_line("1765000000.25 19008 oops 0 0").is_none());
+        assert_eq!(s.oc_events, None);
+        assert_eq!(parse_sampler_line("1765000000.25 19008 420 0 0 3 0 12").unwrap().1.oc_events, Some([3, 0, 12]));
+        assert!(parse_sampler_line("1765000000.25 19008 oops 0 0 - - -").is_none());
+        assert!(parse_sampler_line("1765000000.25 19008 420 0 0").is_none());
+    }
+
+    #[test]
+    fn throttling_is_counted_between_samples_with_the_power_at_that_moment() {
+        let line =
+            |t: f64, mv: u32, ma: u32, oc: &str| parse_sampler_line(&format!("{t} {mv} {ma} 0 0 {oc}")).unwrap().1;
+        let mut samples = vec![
+            line(0.0, 19000, 400, "5 1 9"),
+            line(0.1, 19000, 400, "5 1 9"),
+            line(0.2, 16000, 700, "7 2 9"),
+            // A counter reset (the driver reloaded) counts nothing.
+            line(0.3, 19000, 400, "0 2 9"),
+        ];
+        for (i, s) in samples.iter_mut().enumerate() {
+            s.t_s = i as f64 * 0.1;
+        }
+        let th = throttles(&samples);
+        assert_eq!(th.iter().map(|t| (t.counter, t.events)).collect::<Vec<_>>(), [(1, 2), (2, 1)]);
+        assert!((th[0].power_w - 11.2).abs() < 1e-9 && th[0].volts == Some(16.0) && th[0].t_s == 0.2);
+        let st = summarise(&samples).unwrap();
+        assert_eq!((st.oc_events, st.throttle_min_v), (Some([2, 1, 0]), Some(16.0)));
+        // One sample without the counters: not counted at all.
+        samples[1].oc_events = None;
+        assert_eq!(summarise(&samples).unwrap().oc_events, None);
     }
 }

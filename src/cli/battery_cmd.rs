@@ -192,7 +192,8 @@ fn samples(
     }
     let (name, connect) = args.connect.targets(settings)?.remove(0);
     let mut t = connect()?;
-    let (dir, ch) = crate::battery::sampler::locate(t.as_mut())?;
+    let src = crate::battery::sampler::locate(t.as_mut())?;
+    let (dir, ch) = (src.rail_dir.clone(), src.channel);
     let before = if args.under_load { Some(runtime_status(t.as_mut())?) } else { None };
     let count = (args.seconds as f64 * args.rate_hz).round().max(2.0) as u32;
     if !out.json {
@@ -204,7 +205,7 @@ fn samples(
         );
     }
     let period = Duration::from_secs_f64(1.0 / args.rate_hz);
-    let text = crate::battery::sampler::sample(t.as_mut(), &dir, ch, count, period, &mut |_| {})?;
+    let text = crate::battery::sampler::sample(t.as_mut(), &src, count, period, &mut |_| {})?;
     let load = match before {
         Some(before) => {
             let after = runtime_status(t.as_mut())?;
@@ -227,8 +228,11 @@ fn measure_cmd(args: MeasureArgs, settings: &Settings, out: &Output) -> Result<(
             .with_hint("a tegrastats log needs VDD_IN (or POM_5V_IN) fields"));
     };
     let p = measure::predict(&kit, &stats, args.margin_min);
-    out.record(&serde_json::json!({"event": "battery_measure", "source": source, "stats": stats, "prediction": p, "load": load}));
-    out.text(measure_text(&source, &stats, &p));
+    let throttles = measure::throttles(&samples);
+    out.record(&serde_json::json!({
+        "event": "battery_measure", "source": source, "stats": stats, "prediction": p, "load": load, "throttles": throttles,
+    }));
+    out.text(measure_text(&source, &stats, &p, &throttles));
     if let Some(l) = &load {
         out.text(format!(
             "under load: pepper-kit run on {} processed {} frames in {:.1} s ({:.1} Hz; it reported {:.1} Hz before, {:.1} Hz after)",
@@ -259,15 +263,21 @@ fn measure_cmd(args: MeasureArgs, settings: &Settings, out: &Output) -> Result<(
         out.text(format!("plot: {}", path.display()));
     }
     if args.check && !p.passes {
-        return Err(Error::CheckFailed(format!(
-            "the measured load runs {:.0} min in the worst case, less than the required {:.0} min + {:.0} min margin",
-            p.worst_runtime_min, p.required_min, p.margin_min
-        )));
+        return Err(Error::CheckFailed(match &p.throttled {
+            Some(why) => format!("the measurement does not count: {why}"),
+            None => format!(
+                "the measured load runs {:.0} min in the worst case, less than the required {:.0} min + {:.0} min margin",
+                p.worst_runtime_min, p.required_min, p.margin_min
+            ),
+        }));
     }
     Ok(())
 }
 
-fn measure_text(source: &str, s: &Stats, p: &Prediction) -> String {
+/// Throttling moments listed in the text (all of them are in the JSON).
+const THROTTLES_SHOWN: usize = 5;
+
+fn measure_text(source: &str, s: &Stats, p: &Prediction, throttles: &[measure::Throttle]) -> String {
     let mut t = format!(
         "{source}: {} samples over {:.1} s ({:.1} Hz)\n{}: mean {:.2} W, p95 {:.2} W, max {:.2} W, min {:.2} W{}\n",
         s.samples,
@@ -288,6 +298,28 @@ fn measure_text(source: &str, s: &Stats, p: &Prediction) -> String {
     }
     if let Some(u) = &p.under_voltage {
         t += &format!("under-voltage: {u}\n");
+    }
+    if !source.starts_with("tegrastats") && s.oc_events.is_none() {
+        t += &format!(
+            "throttling: not counted (no `{}` hwmon: this kernel lacks NVIDIA's over-current event driver)\n",
+            crate::battery::sampler::OC_HWMON
+        );
+    }
+    for th in throttles.iter().take(THROTTLES_SHOWN) {
+        t += &format!(
+            "  throttled at {:.1} s: OC{} +{} at {:.2} W{}\n",
+            th.t_s,
+            th.counter,
+            th.events,
+            th.power_w,
+            th.volts.map(|v| format!(", {v:.2} V")).unwrap_or_default()
+        );
+    }
+    if throttles.len() > THROTTLES_SHOWN {
+        t += &format!("  ... {} more (--json lists them all)\n", throttles.len() - THROTTLES_SHOWN);
+    }
+    if let Some(th) = &p.throttled {
+        t += &format!("throttling: {th}\n");
     }
     for a in &p.added {
         t += &format!("  + {:.1} W nominal, {:.1} W worst: {} (not measured)\n", a.nominal_w, a.worst_w, a.what);

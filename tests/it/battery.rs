@@ -238,6 +238,82 @@ fn the_jetsons_ina3221_is_sampled_in_one_command_and_its_alerts_and_sag_are_repo
     assert!(err.contains("no INA3221 channel labelled VDD_IN") && err.contains("--tegrastats"), "{err}");
 }
 
+/// Throttling is logged with the power: the module's over-current event counters (NVIDIA's
+/// `soctherm_oc` hwmon) read with every sample. Events while VDD_IN sags are put on the supply
+/// or its cable; a throttled measurement fails `--check`, since the module drew less than the
+/// load asked for. A kernel without the counters says so.
+#[test]
+fn throttling_events_are_logged_with_the_power_and_fail_the_check() {
+    use super::sshd::{OC_EVENTS_DIR, Sshd, set_oc_events, set_vdd_in};
+    let s = Sshd::jetson();
+    let mut args: Vec<String> = ["--seconds", "3", "--rate-hz", "10", "--check"].map(String::from).to_vec();
+    args.extend(s.flags(&s.trusted_known_hosts()));
+
+    // Counters present and still: nothing throttled, and a light 5 W load passes.
+    set_oc_events(s.dir.path(), [4, 0, 17]);
+    set_vdd_in(s.dir.path(), 19008, 263, false, false);
+    let (v, status, err) = measure(&args);
+    assert_eq!(status, 0, "{err}");
+    assert_eq!(v["stats"]["oc_events"], serde_json::json!([0, 0, 0]), "{v}");
+    assert!(v["prediction"]["throttled"].is_null() && v["throttles"] == serde_json::json!([]), "{v}");
+
+    // 1.5 s in, the rail sags to 16 V at 625 mA and OC1 counts two events, then one more.
+    let dir = s.dir.path().to_path_buf();
+    let step = std::thread::spawn(move || {
+        std::thread::sleep(std::time::Duration::from_millis(1500));
+        set_vdd_in(&dir, 16000, 625, true, false);
+        // After the sag has been sampled: the events come with the low voltage, not before it.
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        set_oc_events(&dir, [6, 0, 17]);
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        set_oc_events(&dir, [7, 0, 17]);
+    });
+    let o = {
+        let mut all: Vec<String> = ["battery", "measure"].map(String::from).to_vec();
+        all.extend(args.iter().cloned());
+        let refs: Vec<&str> = all.iter().map(String::as_str).collect();
+        run(&[&["--json"], refs.as_slice()].concat())
+    };
+    step.join().unwrap();
+    assert_eq!(code(&o), 1, "{}", stderr(&o));
+    let v = json_lines(&o).into_iter().find(|l| l["event"] == "battery_measure").unwrap();
+    assert_eq!(v["stats"]["oc_events"], serde_json::json!([3, 0, 0]), "{v}");
+    let th = v["throttles"].as_array().unwrap();
+    assert_eq!(th.iter().map(|t| t["events"].as_u64().unwrap()).sum::<u64>(), 3, "{v}");
+    for t in th {
+        assert_eq!(t["counter"], 1);
+        near(&t["power_w"], 10.0, 1e-9);
+        near(&t["volts"], 16.0, 1e-9);
+    }
+    let why = v["prediction"]["throttled"].as_str().unwrap();
+    assert!(why.contains("OC1 3") && why.contains("VDD_IN was down to 16.00 V") && why.contains("cable"), "{why}");
+    assert!(stderr(&o).contains("does not count"), "{}", stderr(&o));
+
+    // Throttled with VDD_IN holding: the load, not the supply.
+    set_vdd_in(s.dir.path(), 19008, 700, true, false);
+    let dir = s.dir.path().to_path_buf();
+    let step = std::thread::spawn(move || {
+        std::thread::sleep(std::time::Duration::from_millis(1500));
+        set_oc_events(&dir, [8, 0, 17]);
+    });
+    let (v, status, _) = measure(&args);
+    step.join().unwrap();
+    assert_eq!(status, 1);
+    let why = v["prediction"]["throttled"].as_str().unwrap();
+    assert!(why.contains("VDD_IN held up") && why.contains("lower mode"), "{why}");
+
+    // No counters on this kernel: not counted, and said.
+    std::fs::remove_dir_all(s.path(OC_EVENTS_DIR)).unwrap();
+    let plain: Vec<String> = args.iter().filter(|a| *a != "--check").cloned().collect();
+    let text = {
+        let mut all: Vec<String> = ["battery", "measure"].map(String::from).to_vec();
+        all.extend(plain.iter().cloned());
+        let refs: Vec<&str> = all.iter().map(String::as_str).collect();
+        stdout(&run(&refs))
+    };
+    assert!(text.contains("throttling: not counted (no `soctherm_oc` hwmon"), "{text}");
+}
+
 /// `--under-load`: the runtime's status file read before and after the sampling (the rate
 /// counted from its frames, 29.6 a second as the simulated runtime writes them); a stopped
 /// service, no status file or one that stops being written are refused with the fix.

@@ -385,6 +385,23 @@ pub fn set_vdd_in(d: &Path, mv: u32, ma: u32, crit: bool, warn: bool) {
     }
 }
 
+/// The folder of the simulated over-current event counters: a hwmon named `soctherm_oc`, as
+/// NVIDIA's Tegra234 over-current event driver registers (`oc{1,2,3}_event_cnt`, `_throt_en`).
+pub const OC_EVENTS_DIR: &str = "sysclass/hwmon/hwmon5";
+
+/// The simulated module's over-current throttling event counters OC1-OC3 read `counts`.
+pub fn set_oc_events(d: &Path, counts: [u64; 3]) {
+    let dir = d.join(OC_EVENTS_DIR);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("name"), "soctherm_oc\n").unwrap();
+    for (i, n) in counts.iter().enumerate() {
+        std::fs::write(dir.join(format!("oc{}_throt_en", i + 1)), "1\n").unwrap();
+        let tmp = dir.join(format!(".oc{}_event_cnt", i + 1));
+        std::fs::write(&tmp, format!("{n}\n")).unwrap();
+        std::fs::rename(&tmp, dir.join(format!("oc{}_event_cnt", i + 1))).unwrap();
+    }
+}
+
 /// The QSPI (UEFI) firmware version the simulated Jetson reports in /sys/class/dmi/id/bios_version.
 pub fn set_qspi_firmware(d: &Path, version: &str) {
     let dmi = d.join("sysclass/dmi/id");
