@@ -86,6 +86,10 @@ pub struct CalibrateArgs {
     /// Live, --manual: how far a new pose must be from those tried (the head's rotation), degrees.
     #[arg(long, default_value_t = 5.0, value_name = "DEG")]
     pub min_step_deg: f64,
+    /// Live, --manual: how long the session may take; it then stops, keeping the views so far
+    /// (--save-views), minutes.
+    #[arg(long, default_value_t = 15.0, value_name = "MIN")]
+    pub max_minutes: f64,
     /// Print the default head pose set to take views at, and exit.
     #[arg(long)]
     pub plan: bool,

@@ -103,6 +103,9 @@ impl Progress {
                 }
             }
             Event::Interrupted { good, needed } => self.say(format!("interrupted with {good} of {needed} good views")),
+            Event::TimedOut { minutes, good, needed } => {
+                self.say(format!("{minutes} min (--max-minutes) are up with {good} of {needed} good views"))
+            }
         }
     }
 
@@ -133,9 +136,12 @@ pub(super) fn collect(
     if let Some(dir) = &args.save_views {
         save::check_target(dir)?;
     }
-    for (flag, v) in
-        [("--timeout", args.timeout), ("--reach-deg", args.reach_deg), ("--min-step-deg", args.min_step_deg)]
-    {
+    for (flag, v) in [
+        ("--timeout", args.timeout),
+        ("--reach-deg", args.reach_deg),
+        ("--min-step-deg", args.min_step_deg),
+        ("--max-minutes", args.max_minutes),
+    ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(Error::usage(format!("{flag} {v} must be a positive number")));
         }
@@ -167,6 +173,7 @@ pub(super) fn collect(
         timeout_s: args.timeout,
         reach_rad: args.reach_deg.to_radians(),
         min_step_deg: args.min_step_deg,
+        manual_limit_s: args.max_minutes * 60.0,
     };
     let stop = stop_flag()?;
     let progress = Progress::new(out, needed);
@@ -178,17 +185,15 @@ pub(super) fn collect(
         progress.say(format!("saved {} views to {} (solve them again with --views)", c.views.len(), dir.display()));
         out.record(&serde_json::json!({"event": "saved_views", "dir": dir, "views": c.views.len()}));
     }
-    if c.interrupted {
-        return Err(Error::runtime(
-            "calibrate --ros",
-            format!("interrupted with {} of {needed} good views", c.used.len()),
-        )
-        .with_hint(match &args.save_views {
-            Some(d) => {
-                format!("the views so far are in {}: `calibrate --views {}` solves them", d.display(), d.display())
-            }
-            None => "run again (with --save-views DIR to keep the views of an interrupted session)".to_string(),
-        }));
+    if c.interrupted || c.timed_out {
+        let why = if c.interrupted { "interrupted".to_string() } else { format!("{} min are up", args.max_minutes) };
+        return Err(Error::runtime("calibrate --ros", format!("{why} with {} of {needed} good views", c.used.len()))
+            .with_hint(match &args.save_views {
+                Some(d) => {
+                    format!("the views so far are in {}: `calibrate --views {}` solves them", d.display(), d.display())
+                }
+                None => "run again (with --save-views DIR to keep the views of an interrupted session)".to_string(),
+            }));
     }
     if c.used.len() < needed {
         progress.say(format!("collected {} of the {needed} views wanted; solving with those", c.used.len()));

@@ -287,3 +287,34 @@ fn sigint_stops_a_live_session_keeping_its_views() {
     assert!(good >= 1);
     assert_eq!(saved_stamps(&saved).len(), good, "the views so far are saved");
 }
+
+/// `--manual` has an overall limit: a head left still after a few poses stops the session at
+/// `--max-minutes`, saying how far it got, keeping the views so far.
+#[test]
+fn a_manual_session_stops_at_its_time_limit_keeping_its_views() {
+    let _g = serial();
+    let master = Master::start();
+    let poses = vec![(-20.0, -10.0), (0.0, 10.0), (20.0, -5.0)];
+    let sim =
+        Sim::start(&master, &SimConfig::new(Behaviour::Script { poses, dwell_s: 1.5, speed: 0.5 }, &printed_mount()));
+    let dir = tempfile::tempdir().unwrap();
+    let saved = dir.path().join("saved");
+    let t0 = std::time::Instant::now();
+    let f = calibrate_ros(
+        &master,
+        dir.path(),
+        &["--manual", "--max-minutes", "0.4", "--save-views", saved.to_str().unwrap()],
+    )
+    .finish(Duration::from_secs(120));
+    let secs = t0.elapsed().as_secs_f64();
+    drop(sim);
+    assert!(f.exited, "{}", f.stderr);
+    assert_eq!(f.status.code(), Some(3), "{}", f.stderr);
+    assert!(f.stderr.contains("0.4 min are up with") && !f.stderr.contains("panicked"), "{}", f.stderr);
+    assert!((24.0..60.0).contains(&secs), "stopped after {secs:.0} s for a 24 s limit");
+    let events = lines(&f.stdout);
+    let timed_out = events.iter().find(|e| e["event"] == "timed_out").expect("a timed_out event");
+    let good = events.iter().filter(|e| e["event"] == "view" && e["used"] == true).count();
+    assert!(good >= 1 && timed_out["good"] == good, "{timed_out}");
+    assert_eq!(saved_stamps(&saved).len(), good, "the views so far are saved");
+}

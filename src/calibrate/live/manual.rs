@@ -46,7 +46,14 @@ pub async fn run(c: &mut Collector<'_>) -> Result<()> {
     let plan = c.opts.plan.clone();
     let mut tried: Vec<HeadJoints> = Vec::new();
     let mut suggested = None;
+    let start = std::time::Instant::now();
     while !c.done() {
+        if start.elapsed().as_secs_f64() > c.opts.manual_limit_s {
+            c.out.timed_out = true;
+            let (good, needed) = (c.good(), c.opts.views_needed);
+            c.event(Event::TimedOut { minutes: c.opts.manual_limit_s / 60.0, good, needed });
+            return Ok(());
+        }
         let next = next_uncovered(&plan, &tried, min_step);
         if next != suggested {
             suggested = next;

@@ -75,6 +75,8 @@ pub struct LiveOptions {
     pub reach_rad: f64,
     /// By hand: how far (the head's rotation, degrees) a pose must be from those already tried.
     pub min_step_deg: f64,
+    /// By hand: how long the session may take before it stops with the views so far, seconds.
+    pub manual_limit_s: f64,
 }
 
 /// A view taken live, with what a views folder needs to solve it again.
@@ -100,6 +102,8 @@ pub struct Collected {
     pub measured: usize,
     /// Stopped by SIGINT/SIGTERM before enough views.
     pub interrupted: bool,
+    /// By hand: stopped at the session's time limit before enough views.
+    pub timed_out: bool,
 }
 
 /// What the session tells the technician as it goes.
@@ -150,6 +154,12 @@ pub enum Event {
         needed: usize,
     },
     Interrupted {
+        good: usize,
+        needed: usize,
+    },
+    /// By hand: the session's time limit came before enough views.
+    TimedOut {
+        minutes: f64,
         good: usize,
         needed: usize,
     },
@@ -327,6 +337,7 @@ async fn session(
                 rejected: Vec::new(),
                 measured: 0,
                 interrupted: false,
+                timed_out: false,
             },
         };
         match (opts.mode, publisher) {
