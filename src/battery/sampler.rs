@@ -86,6 +86,22 @@ pub fn locate(t: &mut dyn Target) -> Result<Sources> {
     })
 }
 
+/// The over-current event counters OC1-OC3 on `t` now (since boot), or `None` when its kernel
+/// has no [`OC_HWMON`].
+pub fn oc_counters(t: &mut dyn Target) -> Result<Option<[u64; 3]>> {
+    let out = t.run(&["sh", "-c", LABELS])?;
+    let Some(dir) = find_oc_counters(&String::from_utf8_lossy(&out.stdout)) else { return Ok(None) };
+    let mut counts = [0; 3];
+    for (i, count) in counts.iter_mut().enumerate() {
+        let file = format!("{dir}/oc{}_event_cnt", i + 1);
+        let text = t.read_text(&file)?.unwrap_or_default();
+        *count = text.trim().parse().map_err(|_| {
+            Error::runtime("over-current counters", format!("{} on {}: {text:?} is not a count", file, t.name()))
+        })?;
+    }
+    Ok(Some(counts))
+}
+
 /// Samples the rail (and the over-current counters) of `src` `count` times, `period` apart, in
 /// one command; `progress` gets each line as it arrives. Returns the sampler's output.
 pub fn sample(

@@ -138,6 +138,7 @@ fn device_checks(host: &mut Host, facts: &Facts, opts: &Options) -> Result<Vec<C
         _ => PROVISION.to_string(),
     };
     checks.push(judge::from_step("power-mode", power, &fix, &format!("{} as the kit wants", opts.power_mode)));
+    checks.push(judge::throttling(crate::battery::sampler::oc_counters(host.target.as_mut())?));
 
     let cams: Vec<String> =
         facts.realsense.iter().map(|c| format!("{} serial {} at {} Mb/s", c.product, c.serial, c.speed_mbps)).collect();

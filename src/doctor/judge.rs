@@ -289,6 +289,34 @@ fn short(hex: &str) -> &str {
 }
 
 /// `systemctl is-active pepper-kit.service` printed `state`.
+/// The module's over-current throttling events since boot (`None`: the kernel does not count
+/// them).
+pub fn throttling(counts: Option<[u64; 3]>) -> Check {
+    const NAME: &str = "throttling";
+    match counts {
+        None => Check::new(
+            NAME,
+            Outcome::skip(format!(
+                "this kernel has no `{}` hwmon (NVIDIA's over-current event driver) to count them",
+                crate::battery::sampler::OC_HWMON
+            )),
+            "",
+        ),
+        Some([0, 0, 0]) => Check::new(NAME, Outcome::Pass, "no over-current throttling since boot (OC1-OC3: 0)"),
+        Some([oc1, oc2, oc3]) => Check::new(
+            NAME,
+            Outcome::fail(
+                format!(
+                    "the module throttled for lack of power since boot (over-current events OC1 {oc1}, OC2 {oc2}, OC3 {oc3}): it ran slower than its power mode"
+                ),
+                "run `pepper-kit battery measure --host HOST --under-load` to see when and at what voltage; a sagging \
+                 VDD_IN is the converter or a thin or long DC cable, a steady one a power mode above the load's budget",
+            ),
+            "",
+        ),
+    }
+}
+
 pub fn service(state: &str) -> Check {
     let state = if state.is_empty() { "unknown" } else { state };
     if state == "active" {

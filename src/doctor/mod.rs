@@ -79,11 +79,12 @@ impl Check {
 }
 
 /// The names of every check, in the order they run.
-pub const CHECKS: [&str; 15] = [
+pub const CHECKS: [&str; 16] = [
     "ssh",
     "l4t",
     "qspi-firmware",
     "power-mode",
+    "throttling",
     "camera-link",
     "udev-rules",
     "realsense-versions",

@@ -16,7 +16,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use super::common::{code, json_lines, root, stderr, stdout};
 use super::provision::provision;
 use super::rosenv::{self, Master, Proc};
-use super::sshd::{JetPack, Sshd, set_camera_speed};
+use super::sshd::{JetPack, OC_EVENTS_DIR, Sshd, set_camera_speed, set_oc_events};
 
 /// The publishers of a test, stopped when it ends.
 struct Publishers(Vec<Proc>);
@@ -181,12 +181,13 @@ fn check<'a>(all: &'a [serde_json::Value], name: &str) -> &'a serde_json::Value 
     all.iter().find(|c| c["name"] == name).unwrap_or_else(|| panic!("no check {name}"))
 }
 
-/// The fifteen checks, by name, as the doctor must report them.
-const ALL: [&str; 15] = [
+/// The sixteen checks, by name, as the doctor must report them.
+const ALL: [&str; 16] = [
     "ssh",
     "l4t",
     "qspi-firmware",
     "power-mode",
+    "throttling",
     "camera-link",
     "udev-rules",
     "realsense-versions",
@@ -229,6 +230,7 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     let master = Master::start();
     let _pubs = publish(&master);
     let kh = s.trusted_known_hosts();
+    set_oc_events(s.dir.path(), [0, 0, 0]);
 
     // Healthy: every check runs and passes.
     let o = doctor(&s, &master, &kh);
@@ -240,7 +242,7 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     }
     assert_eq!(code(&o), 0);
     let summary = json_lines(&o).into_iter().find(|l| l["event"] == "doctor").unwrap();
-    assert_eq!((summary["passed"].as_u64(), summary["failed"].as_u64()), (Some(15), Some(0)));
+    assert_eq!((summary["passed"].as_u64(), summary["failed"].as_u64()), (Some(16), Some(0)));
     // rostopic pub -r 15: measured from the host within 2 Hz of it.
     let rates = check(&all, "joint-states")["detail"].as_str().unwrap().to_string();
     let hz: f64 = rates.split("/joint_states ").nth(1).and_then(|r| r.split(' ').next()).unwrap().parse().unwrap();
@@ -263,6 +265,17 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     let wrong = if jp == JetPack::Five { "7W (1)" } else { "25W (1)" };
     assert!(c["why"].as_str().unwrap().contains(wrong), "{c}");
     std::fs::write(s.sim_state("nvpmodel"), "0\n").unwrap();
+
+    // The module throttled since boot (a sagging supply, say); a kernel without the counters
+    // is skipped, said why.
+    set_oc_events(s.dir.path(), [3, 0, 1]);
+    let c = only_fails(&doctor(&s, &master, &kh), "throttling", "--under-load` to see when");
+    assert!(c["why"].as_str().unwrap().contains("OC1 3, OC2 0, OC3 1"), "{c}");
+    std::fs::remove_dir_all(s.path(OC_EVENTS_DIR)).unwrap();
+    let o = doctor(&s, &master, &kh);
+    let c = check(&checks(&o), "throttling").clone();
+    assert!(c["outcome"] == "skip" && c["why"].as_str().unwrap().contains("soctherm_oc"), "{c}");
+    set_oc_events(s.dir.path(), [0, 0, 0]);
 
     // Missing engine.
     let active = s.path("opt/pepper-kit/engines/active");
@@ -344,7 +357,7 @@ fn an_unreachable_host_is_exit_3_with_every_check_skipped() {
         .unwrap();
     assert_eq!(code(&o), 3, "{}\n{}", stdout(&o), stderr(&o));
     let all = checks(&o);
-    assert_eq!(all.len(), 15);
+    assert_eq!(all.len(), 16);
     assert_eq!(check(&all, "ssh")["outcome"], "fail");
     assert!(check(&all, "ssh")["why"].as_str().unwrap().contains("cannot connect"), "{}", stdout(&o));
     assert!(all.iter().skip(1).all(|c| c["outcome"] == "skip" && c["why"] == "the Jetson cannot be reached"));
