@@ -159,13 +159,9 @@ pub fn releases(host: &mut Host) -> Result<Vec<Release>> {
     Ok(v)
 }
 
-/// Points `link` at `releases/<name>` in one rename(2): a new link under a temporary name,
-/// then `mv -T` over the old one.
+/// Points `link` at `releases/<name>` in one rename(2).
 fn switch_link(host: &mut Host, link: &str, name: &str) -> Result<()> {
-    let tmp = format!("{link}.tmp-{}", std::process::id());
-    let target = format!("releases/{name}");
-    root(host, "making the link", &["ln", "-sfn", "--", &target, &tmp])?;
-    root(host, "switching the link", &["mv", "-T", "--", &tmp, link]).map(|_| ())
+    host.replace_symlink(link, &format!("releases/{name}"))
 }
 
 fn remove_link(host: &mut Host, link: &str) -> Result<()> {

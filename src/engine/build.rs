@@ -174,9 +174,7 @@ fn activate(host: &mut Host, key16: &str) -> Result<bool> {
     if now == key16 {
         return Ok(false);
     }
-    let tmp = format!("{ENGINES_DIR}/.active.new");
-    check(host, &strings(&["ln", "-sfn", key16, &tmp]), "linking the engine")?;
-    check(host, &strings(&["mv", "-Tf", &tmp, &active]), "activating the engine")?;
+    host.replace_symlink(&active, key16)?;
     Ok(true)
 }
 

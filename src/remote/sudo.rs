@@ -131,6 +131,23 @@ impl Host {
         self.target.run(argv)
     }
 
+    /// Points the symbolic link `link` at `target` as root in one rename(2): a new link under a
+    /// temporary name beside it, then `mv -T` over the old one, so that a reader never finds
+    /// the link missing and an interruption leaves the old one (or the new one) in place.
+    pub fn replace_symlink(&mut self, link: &str, target: &str) -> Result<()> {
+        let tmp = format!("{link}.new-{}", std::process::id());
+        for argv in [["ln", "-sfn", "--", target, &tmp], ["mv", "-Tf", "--", &tmp, link]] {
+            let out = self.run_root(&argv)?;
+            if !out.success() {
+                return Err(Error::runtime(
+                    format!("pointing {link} at {target} on {}", self.name()),
+                    format!("`{}` failed: {}", argv.join(" "), out.tail(3)),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// Reads a file that may be readable by root only; `None` when it does not exist.
     pub fn read_root(&mut self, path: &str) -> Result<Option<Vec<u8>>> {
         if matches!(self.privilege, Privilege::Root) {
