@@ -180,6 +180,7 @@ pub fn summarise(samples: &[Sample]) -> Option<Stats> {
     let mut w: Vec<f64> = samples.iter().map(|s| s.power_w).collect();
     w.sort_by(f64::total_cmp);
     let seconds = samples.last().map_or(0.0, |s| s.t_s) - samples[0].t_s;
+    let throttled = throttles(samples);
     Some(Stats {
         samples: n,
         seconds,
@@ -192,12 +193,12 @@ pub fn summarise(samples: &[Sample]) -> Option<Stats> {
         crit_alarms: samples.iter().filter(|s| s.crit_alarm).count(),
         warn_alarms: samples.iter().filter(|s| s.warn_alarm).count(),
         oc_events: samples.iter().all(|s| s.oc_events.is_some()).then(|| {
-            throttles(samples).iter().fold([0; 3], |mut acc, t| {
+            throttled.iter().fold([0; 3], |mut acc, t| {
                 acc[t.counter - 1] += t.events;
                 acc
             })
         }),
-        throttle_min_v: throttles(samples).iter().filter_map(|t| t.volts).min_by(f64::total_cmp),
+        throttle_min_v: throttled.iter().filter_map(|t| t.volts).min_by(f64::total_cmp),
     })
 }
 

@@ -232,7 +232,7 @@ fn measure_cmd(args: MeasureArgs, settings: &Settings, out: &Output) -> Result<(
     out.record(&serde_json::json!({
         "event": "battery_measure", "source": source, "stats": stats, "prediction": p, "load": load, "throttles": throttles,
     }));
-    out.text(measure_text(&source, &stats, &p, &throttles));
+    out.text(measure_text(&source, args.tegrastats.is_none(), &stats, &p, &throttles));
     if let Some(l) = &load {
         out.text(format!(
             "under load: pepper-kit run on {} processed {} frames in {:.1} s ({:.1} Hz; it reported {:.1} Hz before, {:.1} Hz after)",
@@ -277,7 +277,9 @@ fn measure_cmd(args: MeasureArgs, settings: &Settings, out: &Output) -> Result<(
 /// Throttling moments listed in the text (all of them are in the JSON).
 const THROTTLES_SHOWN: usize = 5;
 
-fn measure_text(source: &str, s: &Stats, p: &Prediction, throttles: &[measure::Throttle]) -> String {
+/// The report; `from_device`: sampled on a Jetson (whose kernel may count throttling), not
+/// read from a tegrastats log.
+fn measure_text(source: &str, from_device: bool, s: &Stats, p: &Prediction, throttles: &[measure::Throttle]) -> String {
     let mut t = format!(
         "{source}: {} samples over {:.1} s ({:.1} Hz)\n{}: mean {:.2} W, p95 {:.2} W, max {:.2} W, min {:.2} W{}\n",
         s.samples,
@@ -299,7 +301,7 @@ fn measure_text(source: &str, s: &Stats, p: &Prediction, throttles: &[measure::T
     if let Some(u) = &p.under_voltage {
         t += &format!("under-voltage: {u}\n");
     }
-    if !source.starts_with("tegrastats") && s.oc_events.is_none() {
+    if from_device && s.oc_events.is_none() {
         t += &format!(
             "throttling: not counted (no `{}` hwmon: this kernel lacks NVIDIA's over-current event driver)\n",
             crate::battery::sampler::OC_HWMON
