@@ -45,6 +45,13 @@ pub struct BuildArgs {
     /// Refuse the engine when trtexec measures fewer inferences per second (the camera's rate).
     #[arg(long, value_name = "N", default_value_t = 30.0)]
     pub require_fps: f64,
+    /// The nvpmodel mode the device must be in while the engine is timed [default:
+    /// jetson.configured_mode of the kit, 7W].
+    #[arg(long, value_name = "NAME")]
+    pub power_mode: Option<String>,
+    /// Kit description file [default: ./kit.toml, else the built-in kit].
+    #[arg(long, value_name = "FILE")]
+    pub kit: Option<PathBuf>,
     /// Reference images of the drift check [default: the two sample photos and a recorded frame].
     #[arg(long = "reference", value_name = "IMAGE")]
     pub references: Vec<PathBuf>,
@@ -220,6 +227,10 @@ fn plan(args: &BuildArgs, settings: &mut Settings) -> Result<BuildPlan> {
         references.push((name, read(p)?));
     }
     let calib_cache = args.calib_cache.as_deref().map(read).transpose()?;
+    let power_mode = match &args.power_mode {
+        Some(m) => m.clone(),
+        None => crate::kit::Kit::load(args.kit.as_deref())?.0.jetson.configured_mode,
+    };
     use sha2::Digest;
     Ok(BuildPlan {
         model_name,
@@ -232,6 +243,7 @@ fn plan(args: &BuildArgs, settings: &mut Settings) -> Result<BuildPlan> {
         calib_cache,
         workspace_mib: args.workspace,
         require_fps: args.require_fps,
+        power_mode,
         tolerance: Tolerance {
             min_iou: args.min_iou,
             max_keypoint_px: args.max_keypoint_px,
@@ -298,8 +310,9 @@ fn summary(r: &BuildReport) -> String {
         let ms = |v: Option<f64>| v.map(|v| format!("{v:.2}")).unwrap_or_else(|| "n/a".into());
         let l = &t.latency_ms;
         s += &format!(
-            "\n  trtexec: {:.1} qps (required {:.1}); latency ms min {} mean {} median {} p90 {} p95 {} p99 {}; GPU compute mean {} ms",
+            "\n  trtexec: {:.1} qps in power mode {} (required {:.1}); latency ms min {} mean {} median {} p90 {} p95 {} p99 {}; GPU compute mean {} ms",
             t.throughput_qps,
+            r.power_mode.as_deref().unwrap_or("unknown"),
             r.require_fps,
             ms(l.min),
             ms(l.mean),

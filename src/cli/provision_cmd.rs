@@ -29,7 +29,7 @@ pub struct ProvisionArgs {
     /// A public key file (one or more keys, `#` comments) to add to the login user's authorized_keys.
     #[arg(long, value_name = "FILE")]
     pub authorize_key: Option<PathBuf>,
-    /// nvpmodel power mode by name [default: jetson.configured_mode of the kit, 15W].
+    /// nvpmodel power mode by name [default: jetson.configured_mode of the kit, 7W].
     #[arg(long)]
     pub power_mode: Option<String>,
     /// Kit description file [default: ./kit.toml, else the built-in kit].

@@ -51,6 +51,9 @@ pub struct BuildPlan {
     pub calib_cache: Option<Vec<u8>>,
     pub workspace_mib: u64,
     pub require_fps: f64,
+    /// The nvpmodel mode the engine must be timed in (the kit's `jetson.configured_mode`): a
+    /// throughput measured in another mode says nothing about the one the robot runs in.
+    pub power_mode: String,
     pub tolerance: Tolerance,
     /// Reference images (name, bytes) and this machine's ONNX Runtime detections of each.
     pub references: Vec<(String, Vec<u8>)>,
@@ -75,6 +78,9 @@ pub struct BuildReport {
     pub tensorrt: String,
     pub l4t: String,
     pub gpu: String,
+    /// The nvpmodel mode trtexec timed the engine in (`nvpmodel -q`; an unchanged engine's
+    /// from its engine.json).
+    pub power_mode: Option<String>,
 }
 
 /// The GPU name of the key: the module family (all Orin modules share one GPU architecture,
@@ -208,13 +214,18 @@ pub fn build(host: &mut Host, plan: &BuildPlan, progress: &mut dyn FnMut(&str)) 
         tensorrt: inputs.tensorrt.clone(),
         l4t: inputs.l4t.clone(),
         gpu: inputs.gpu.clone(),
+        power_mode: facts.jetson.as_ref().and_then(|j| j.power_mode.as_ref()).map(|m| m.name.clone()),
     };
     if let Some(existing) = read_engine_json(host, &final_dir)?.filter(|e| e.matches(&inputs)) {
         report.workspace_mib = existing.workspace_mib;
         report.trtexec = Some(existing.trtexec);
         report.drift = Some(existing.drift);
+        report.power_mode = existing.power_mode;
         report.activated = activate(host, &k16)?;
         return Ok(report);
+    }
+    if report.power_mode.as_deref() != Some(plan.power_mode.as_str()) {
+        return Err(wrong_power_mode(&report.host, plan, &facts));
     }
 
     let models = format!("{KIT_DIR}/models");
@@ -250,6 +261,7 @@ pub fn build(host: &mut Host, plan: &BuildPlan, progress: &mut dyn FnMut(&str)) 
             .unwrap_or(0.0),
         trtexec: report.trtexec.clone().unwrap_or_default(),
         drift: report.drift.clone().unwrap_or_default(),
+        power_mode: report.power_mode.clone(),
     };
     let json = serde_json::to_vec_pretty(&meta).expect("engine.json serialises");
     host.write_root(&format!("{dir}/engine.json"), &json, 0o644, "root", "root")?;
@@ -258,6 +270,25 @@ pub fn build(host: &mut Host, plan: &BuildPlan, progress: &mut dyn FnMut(&str)) 
     report.status = "built".into();
     report.activated = activate(host, &k16)?;
     Ok(report)
+}
+
+/// The refusal to time an engine in a power mode other than the one it will run in, with the
+/// command that sets the right one.
+fn wrong_power_mode(host: &str, plan: &BuildPlan, facts: &Facts) -> Error {
+    let j = facts.jetson.as_ref();
+    let now = j
+        .and_then(|j| j.power_mode.as_ref())
+        .map(|m| format!("{} ({})", m.name, m.id))
+        .unwrap_or_else(|| "unknown (nvpmodel -q printed none)".into());
+    let fix = match j.and_then(|j| j.power_modes.iter().find(|(_, n)| *n == plan.power_mode)) {
+        Some((id, _)) => format!("`sudo nvpmodel -m {id}` (or `pepper-kit provision`), then build again"),
+        None => format!("{} has no {} mode in /etc/nvpmodel.conf: pass --power-mode", host, plan.power_mode),
+    };
+    Error::CheckFailed(format!(
+        "{host} runs in power mode {now}, not {}: the engine's throughput would be measured in the wrong mode; \
+         nothing was built. Fix: {fix}",
+        plan.power_mode
+    ))
 }
 
 /// Steps 2-6 in the build folder; `Ok(false)` when the engine is refused.

@@ -77,6 +77,9 @@ pub struct EngineJson {
     pub built_unix: f64,
     pub trtexec: TrtexecFigures,
     pub drift: super::drift::DriftReport,
+    /// The nvpmodel mode trtexec timed the engine in (absent in files of older builds).
+    #[serde(default)]
+    pub power_mode: Option<String>,
 }
 
 impl EngineJson {
@@ -123,6 +126,7 @@ mod tests {
             built_unix: 1.0,
             trtexec: TrtexecFigures::default(),
             drift: Default::default(),
+            power_mode: Some("7W".into()),
         };
         let v = serde_json::to_value(&e).unwrap();
         assert_eq!((v["tensorrt"].as_str(), v["precision"].as_str()), (Some("10.3.0"), Some("fp16")));

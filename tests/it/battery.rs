@@ -24,35 +24,46 @@ fn near(v: &serde_json::Value, want: f64, tol: f64) {
 fn nominal_and_worst_case_runtimes_match_the_hand_arithmetic() {
     let v = budget(&[]);
     assert_eq!(v["required_min"], 70.0);
-    assert_eq!(v["configured_mode"], "15W");
-    // Nominal: 2.2 Ah x 11.1 V x 0.8 = 19.54 Wh; 90 % converter; 12.5 W + 1.5 W camera = 14 W:
-    // 19.54 x 0.9 / 14 x 60 = 75.4 min.
+    assert_eq!(v["configured_mode"], "7W");
+    // Nominal: 2.2 Ah x 11.1 V x 0.8 = 19.54 Wh; 90 % converter.
     near(&v["nominal"]["usable_energy_wh"], 19.54, 0.01);
-    near(&mode(&v, "15W")["nominal"]["runtime_min"], 75.4, 0.1);
-    // Worst: 95 % of the label = 18.56 Wh; 85 % converter; 12.5 + 3.5 peak + 2 extras = 18 W:
-    // 18.56 x 0.85 / 18 x 60 = 52.6 min: the 7 % margin of the nominal case is gone.
+    // 7W, configured: 7.5 W + 1.5 W camera = 9 W: 19.54 x 0.9 / 9 x 60 = 117.2 min.
+    near(&mode(&v, "7W")["nominal"]["runtime_min"], 117.2, 0.1);
+    near(&v["nominal_runtime_min"], 117.2, 0.1);
+    // Worst: 95 % of the label = 18.56 Wh; 85 % converter; 7.5 + 3.5 peak + 2 extras = 13 W:
+    // 18.56 x 0.85 / 13 x 60 = 72.8 min, 4 % over the 70.
     near(&v["worst"]["usable_energy_wh"], 18.56, 0.01);
+    near(&mode(&v, "7W")["worst"]["power_w"], 13.0, 1e-9);
+    near(&v["worst_runtime_min"], 72.8, 0.1);
+    assert_eq!(v["meets_requirement"], true);
+    // 15W: 12.5 + 1.5 = 14 W nominal, 19.54 x 0.9 / 14 x 60 = 75.4 min; but 12.5 + 3.5 + 2 = 18 W
+    // worst, 18.56 x 0.85 / 18 x 60 = 52.6 min: the 7 % margin of the nominal case is gone.
+    near(&mode(&v, "15W")["nominal"]["runtime_min"], 75.4, 0.1);
     near(&mode(&v, "15W")["worst"]["power_w"], 18.0, 1e-9);
     near(&mode(&v, "15W")["worst"]["runtime_min"], 52.6, 0.1);
-    near(&v["worst_runtime_min"], 52.6, 0.1);
-    assert_eq!(v["meets_requirement"], false);
-    // 7W: 7.5 + 3.5 + 2 = 13 W worst: 18.56 x 0.85 / 13 x 60 = 72.8 min, the only mode that lasts.
-    near(&mode(&v, "7W")["worst"]["runtime_min"], 72.8, 0.1);
     assert_eq!(v["modes_meeting_requirement"], serde_json::json!(["7W"]));
     // 15W's worst case needs 18 W x 70/60 h / 0.85 = 24.71 Wh usable, at 11.1 V x 0.8 x 0.95
-    // per labelled Ah = 8.436 Wh/Ah: 2929 mAh.
+    // per labelled Ah = 8.436 Wh/Ah: 2929 mAh; 7W's 13 W: 17.84 Wh, 2115 mAh.
     near(&mode(&v, "15W")["min_capacity_mah"], 2929.0, 1.0);
+    near(&mode(&v, "7W")["min_capacity_mah"], 2115.0, 1.0);
 }
 
 #[test]
 fn check_uses_the_worst_case_and_says_which_mode_lasts() {
-    let ok = run(&["battery", "budget", "--check", "--mode", "7W"]);
-    assert_eq!(ok.status.code(), Some(0), "{}", stderr(&ok));
+    let ok = run(&["battery", "budget", "--check"]);
+    assert_eq!(ok.status.code(), Some(0), "the kit's 7W: {}", stderr(&ok));
     // 15W lasts 75 min nominally, but not in the worst case.
     let bad = run(&["battery", "budget", "--check", "--mode", "15W"]);
     assert_eq!(bad.status.code(), Some(1));
     let e = stderr(&bad);
     assert!(e.contains("in the worst case") && e.contains("7W does") && e.contains("2929 mAh"), "{e}");
+    // The mutation of the kit itself: configured in 15W, the default check fails.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("kit.toml");
+    let kit = pepper_kit::kit::DEFAULT_KIT_TOML.replace("configured_mode = \"7W\"", "configured_mode = \"15W\"");
+    std::fs::write(&path, kit).unwrap();
+    let bad = run(&["battery", "budget", "--check", "--kit", path.to_str().unwrap()]);
+    assert_eq!(bad.status.code(), Some(1), "{}", stderr(&bad));
     let unknown = run(&["battery", "budget", "--mode", "99W"]);
     assert_eq!(unknown.status.code(), Some(2));
 }
@@ -65,8 +76,8 @@ fn a_bigger_pack_or_a_better_converter_changes_the_verdict() {
         .replace("efficiency_worst = 0.85", "efficiency_worst = 0.88");
     let path = dir.path().join("kit.toml");
     std::fs::write(&path, kit).unwrap();
-    let v = budget(&["--kit", path.to_str().unwrap()]);
-    // 3 Ah x 11.1 x 0.8 x 0.95 = 25.31 Wh; x 0.88 / 18 W x 60 = 74.2 min.
+    let v = budget(&["--kit", path.to_str().unwrap(), "--mode", "15W"]);
+    // 15W with a 3 Ah pack: 3 x 11.1 x 0.8 x 0.95 = 25.31 Wh; x 0.88 / 18 W x 60 = 74.2 min.
     near(&v["worst_runtime_min"], 74.2, 0.1);
     assert_eq!(v["meets_requirement"], true);
 }

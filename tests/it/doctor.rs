@@ -259,12 +259,11 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     assert_eq!(c["why"], "no RealSense camera on USB", "{c}");
     set_camera_speed(s.dir.path(), "5000");
 
-    // Wrong power mode: 7W on JetPack 5, 25W on JetPack 6 (the kit wants 15W, mode 0 on both).
-    std::fs::write(s.sim_state("nvpmodel"), "1\n").unwrap();
-    let c = only_fails(&doctor(&s, &master, &kh), "power-mode", "sudo nvpmodel -m 0");
-    let wrong = if jp == JetPack::Five { "7W (1)" } else { "25W (1)" };
-    assert!(c["why"].as_str().unwrap().contains(wrong), "{c}");
-    std::fs::write(s.sim_state("nvpmodel"), "0\n").unwrap();
+    // Wrong power mode: 15W (mode 0 on both releases; the kit wants 7W).
+    s.set_power_mode("0");
+    let c = only_fails(&doctor(&s, &master, &kh), "power-mode", &format!("sudo nvpmodel -m {}", jp.kit_mode_id()));
+    assert!(c["why"].as_str().unwrap().contains("15W (0)"), "{c}");
+    s.set_power_mode(jp.kit_mode_id());
 
     // The module throttled since boot (a sagging supply, say); a kernel without the counters
     // is skipped, said why.

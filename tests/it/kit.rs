@@ -49,7 +49,7 @@ fn impossible_values_are_refused_with_path_and_reason() {
     let o = show_with(&kit_with("usable_dod = 0.8", "usable_dod = 1.5"));
     assert!(stderr(&o).contains("battery.usable_dod"), "{}", stderr(&o));
 
-    let o = show_with(&kit_with("configured_mode = \"15W\"", "configured_mode = \"20W\""));
+    let o = show_with(&kit_with("configured_mode = \"7W\"", "configured_mode = \"20W\""));
     assert!(stderr(&o).contains("jetson.configured_mode"), "{}", stderr(&o));
 }
 

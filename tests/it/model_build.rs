@@ -45,6 +45,8 @@ impl Device {
         std::os::unix::fs::symlink(capi, site.join("capi")).unwrap();
         std::fs::create_dir_all(kit.join("models")).unwrap();
         std::fs::copy(model(), kit.join("models/yolo11n-pose-dynamic.onnx")).unwrap();
+        // Provisioned: in the kit's power mode.
+        sshd.set_power_mode(jetpack.kit_mode_id());
         let known_hosts = sshd.trusted_known_hosts();
         Device { sshd, known_hosts }
     }
@@ -160,6 +162,7 @@ fn a_second_build_with_the_same_inputs_is_unchanged_and_builds_nothing() {
     assert_eq!((meta["tensorrt"].as_str(), meta["l4t"].as_str()), (Some("10.3.0"), Some("36.4.3")));
     assert_eq!(meta["input"], serde_json::json!([640, 384]));
     assert_eq!(meta["workspace_mib"], 2048);
+    assert_eq!((meta["power_mode"].as_str(), r["power_mode"].as_str()), (Some("7W"), Some("7W")));
     // The simulated trtexec's default 61.3 qps, parsed from its summary.
     assert_eq!(meta["trtexec"]["throughput_qps"], 61.3);
     assert!(meta["trtexec"]["latency_ms"]["p95"].as_f64().unwrap() > 0.0);
@@ -199,6 +202,23 @@ fn jetpack_5_builds_with_tensorrt_8_5_and_uploads_a_missing_model() {
     assert_eq!(r["key"], expected_key("8.5.2", "35.5.0", "fp16", [640, 384]).as_str());
     assert_eq!(r["model_uploaded"], true);
     assert_eq!(std::fs::read(dev.kit("models/yolo11n-pose-dynamic.onnx")).unwrap(), std::fs::read(model()).unwrap());
+}
+
+#[test]
+fn a_device_in_another_power_mode_is_refused_before_anything_is_built() {
+    // MAXN_SUPER, JetPack 6.2's default: throughput measured there says nothing about 7W.
+    let dev = Device::new(JetPack::Six).with_tensorrt();
+    dev.sshd.set_power_mode("2");
+    let o = dev.build(&[]);
+    assert_eq!(code(&o), 1, "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("runs in power mode MAXN_SUPER (2), not 7W") && err.contains("sudo nvpmodel -m 3"), "{err}");
+    assert!(!dev.calls().contains("trtexec"), "{}", dev.calls());
+    assert_eq!(dev.active(), None);
+    // Timing another mode on purpose: --power-mode names it, and the report says which.
+    let o = dev.build(&["--power-mode", "MAXN_SUPER"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    assert_eq!(last(&o)["power_mode"], "MAXN_SUPER");
 }
 
 #[test]

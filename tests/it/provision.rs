@@ -45,21 +45,11 @@ on_both_jetpacks!(
     root_fs_gets_its_disk_or_says_why_not,
 );
 
-/// A simulated Jetson on `jp` whose power mode is not the kit's 15W (mode 0 on both releases):
-/// JetPack 6.2 boots in MAXN_SUPER (2); on JetPack 5, where 15W is the default, the technician
-/// left it at 7W (1).
-fn jetson(jp: JetPack) -> Sshd {
-    let s = Sshd::jetpack(jp);
-    if jp == JetPack::Five {
-        std::fs::write(s.sim_state("nvpmodel"), "1\n").unwrap();
-    }
-    s
-}
-
-/// The power mode the simulated Jetson starts in (see `jetson`).
+/// The power mode a simulated Jetson boots in, not the kit's 7W: JetPack 5 boots in 15W (0),
+/// JetPack 6.2 in MAXN_SUPER (2).
 fn initial_mode(jp: JetPack) -> &'static str {
     match jp {
-        JetPack::Five => "1",
+        JetPack::Five => "0",
         JetPack::Six => "2",
     }
 }
@@ -139,7 +129,7 @@ fn facts_of_the_simulated_jetson(jp: JetPack) {
 }
 
 fn provision_converges_then_changes_nothing_and_resumes_after_a_failure(jp: JetPack) {
-    let s = jetson(jp);
+    let s = Sshd::jetpack(jp);
     let state = |n: &str| std::fs::read_to_string(s.sim_state(n)).unwrap_or_default();
 
     // Dry run: a plan, no change.
@@ -148,7 +138,7 @@ fn provision_converges_then_changes_nothing_and_resumes_after_a_failure(jp: JetP
     assert_eq!(status_of(&o, "power-mode"), "would-change");
     let plan = json_lines(&o);
     let pm = plan.iter().find(|l| l["step"] == "power-mode").unwrap();
-    assert_eq!(pm["commands"][0], "nvpmodel -m 0");
+    assert_eq!(pm["commands"][0], format!("nvpmodel -m {}", jp.kit_mode_id()));
     assert_eq!(state("nvpmodel").trim(), initial_mode(jp));
     assert!(!s.path("etc/udev/rules.d/99-realsense-libusb.rules").exists());
 
@@ -166,7 +156,7 @@ fn provision_converges_then_changes_nothing_and_resumes_after_a_failure(jp: JetP
     );
     assert_eq!(failed["failure"]["exit_status"], 100);
     assert!(failed["failure"]["output_tail"].as_str().unwrap().contains("Unable to locate package git"));
-    assert_eq!(state("nvpmodel").trim(), "0");
+    assert_eq!(state("nvpmodel").trim(), jp.kit_mode_id());
 
     // Resume: what was done is unchanged, the rest is done.
     std::fs::remove_file(s.sim_state("fail-apt")).unwrap();
@@ -308,7 +298,7 @@ fn sudo_with_a_password_and_without(jp: JetPack) {
 }
 
 fn provision_through_sudo_with_a_password_converges_without_showing_it(jp: JetPack) {
-    let s = jetson(jp);
+    let s = Sshd::jetpack(jp);
     s.over_usb();
     let run = || {
         let mut args: Vec<String> = vec!["--json".into(), "provision".into()];
@@ -338,7 +328,7 @@ fn provision_through_sudo_with_a_password_converges_without_showing_it(jp: JetPa
 }
 
 fn check_with_diff_in_text_mode_shows_the_plan_and_changes_nothing(jp: JetPack) {
-    let s = jetson(jp);
+    let s = Sshd::jetpack(jp);
     s.over_usb();
     let mut args: Vec<String> = vec!["provision".into(), "--check".into(), "--diff".into()];
     args.extend(s.flags(&s.trusted_known_hosts()));
@@ -352,7 +342,7 @@ fn check_with_diff_in_text_mode_shows_the_plan_and_changes_nothing(jp: JetPack) 
     println!("{text}");
     assert_eq!(code(&o), 0, "{}", stderr(&o));
     assert!(text.contains("power-mode       would change"), "{text}");
-    assert!(text.contains("$ nvpmodel -m 0"));
+    assert!(text.contains(&format!("$ nvpmodel -m {}", jp.kit_mode_id())), "{text}");
     assert!(text.contains("+Description="), "a unit's diff: {text}");
     assert!(text.contains("(secret content created; not shown)"));
     assert!(!text.contains(NAOQI_PW));
@@ -376,7 +366,7 @@ fn check_with_diff_in_text_mode_shows_the_plan_and_changes_nothing(jp: JetPack) 
 #[test]
 fn several_hosts_are_provisioned_in_parallel_and_one_failure_stays_on_its_host() {
     // One of each release (b stops at its packages, before any release-specific step).
-    let (a, b) = (jetson(JetPack::Six), jetson(JetPack::Five));
+    let (a, b) = (Sshd::jetpack(JetPack::Six), Sshd::jetpack(JetPack::Five));
     a.over_usb();
     b.over_usb();
     // One known_hosts file trusting both; b cannot install packages.
@@ -418,8 +408,8 @@ fn several_hosts_are_provisioned_in_parallel_and_one_failure_stays_on_its_host()
 }
 
 fn a_power_mode_that_needs_a_reboot_is_rechecked_after_it(jp: JetPack) {
-    let s = jetson(jp);
-    std::fs::write(s.sim_state("reboot-modes"), "0\n").unwrap();
+    let s = Sshd::jetpack(jp);
+    std::fs::write(s.sim_state("reboot-modes"), format!("{}\n", jp.kit_mode_id())).unwrap();
     let o = provision(&s, &[]);
     assert_eq!(code(&o), 0, "{}", stderr(&o));
     let pm = json_lines(&o).into_iter().find(|l| l["step"] == "power-mode").unwrap();
@@ -434,7 +424,7 @@ fn a_power_mode_that_needs_a_reboot_is_rechecked_after_it(jp: JetPack) {
 }
 
 fn an_older_naoqi_robot_gets_port_9559_and_an_empty_credential_then_nothing_changes(jp: JetPack) {
-    let s = jetson(jp);
+    let s = Sshd::jetpack(jp);
     s.over_usb();
     let run = || {
         let mut args: Vec<String> = vec!["--json".into(), "provision".into(), "--naoqi-version".into(), "2.5".into()];
@@ -812,7 +802,7 @@ fn provision_leaves_nothing_root_runs_writable_by_the_service_user() {
 }
 
 fn root_fs_gets_its_disk_or_says_why_not(jp: JetPack) {
-    let s = jetson(jp);
+    let s = Sshd::jetpack(jp);
     let rootfs = |t: &str| std::fs::write(s.sim_state("rootfs"), t).unwrap();
     let step = |o: &Output| json_lines(o).into_iter().find(|l| l["step"] == "root-fs").unwrap();
     // A headless first boot that skipped oem-config's resize: a 14 GB ext4 in a 64 GB partition.

@@ -191,6 +191,11 @@ impl Sshd {
     pub fn sim_state(&self, name: &str) -> PathBuf {
         self.path("opt/jetson-sim").join(name)
     }
+
+    /// Puts the simulated Jetson in power mode `id` (as `nvpmodel -m id` would).
+    pub fn set_power_mode(&self, id: &str) {
+        std::fs::write(self.sim_state("nvpmodel"), format!("{id}\n")).unwrap();
+    }
 }
 
 impl Drop for Sshd {
@@ -227,6 +232,17 @@ pub enum JetPack {
     Five,
     /// JetPack 6.2: L4T 36.4.3, Ubuntu 22.04, systemd 249, Orin Nano Super modes.
     Six,
+}
+
+impl JetPack {
+    /// The nvpmodel id of the kit's power mode, 7W (`jetson.configured_mode`), in the release's
+    /// /etc/nvpmodel.conf (hardware-facts.md): neither release boots in it.
+    pub fn kit_mode_id(self) -> &'static str {
+        match self {
+            JetPack::Five => "1",
+            JetPack::Six => "3",
+        }
+    }
 }
 
 /// What distinguishes one JetPack's simulated Jetson from the other's.
