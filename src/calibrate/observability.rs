@@ -134,29 +134,22 @@ pub fn predicted(jtj: &DMatrix<f64>) -> Predicted {
 /// Refuses a solution whose predicted uncertainty exceeds a third of the tolerances (so that a
 /// mount at the tolerance's edge is told apart from a good one at 3 sigma).
 pub fn check_predicted(p: &Predicted, tolerance_mm: f64, tolerance_deg: f64) -> Result<(), Degenerate> {
-    let axes = ["x", "y", "z"];
-    let (lim_mm, lim_deg) = (tolerance_mm / 3.0, tolerance_deg / 3.0);
-    for (k, axis) in axes.iter().enumerate() {
-        let s = p.translation_mm[k];
-        // NaN counts as unobservable.
-        if s.is_nan() || s > lim_mm {
-            return Err(Degenerate::Unobservable {
-                what: format!("the camera's position along Head {axis}"),
-                sigma: s,
-                limit: lim_mm,
-                unit: "mm",
-            });
-        }
-    }
-    for (k, axis) in axes.iter().enumerate() {
-        let s = p.rotation_deg[k];
-        if s.is_nan() || s > lim_deg {
-            return Err(Degenerate::Unobservable {
-                what: format!("the camera's rotation about Head {axis}"),
-                sigma: s,
-                limit: lim_deg,
-                unit: "deg",
-            });
+    let quantities = [
+        ("position along", &p.translation_mm, tolerance_mm / 3.0, "mm"),
+        ("rotation about", &p.rotation_deg, tolerance_deg / 3.0, "deg"),
+    ];
+    for (kind, sigmas, limit, unit) in quantities {
+        for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+            let s = sigmas[k];
+            // NaN counts as unobservable.
+            if s.is_nan() || s > limit {
+                return Err(Degenerate::Unobservable {
+                    what: format!("the camera's {kind} Head {axis}"),
+                    sigma: s,
+                    limit,
+                    unit,
+                });
+            }
         }
     }
     Ok(())

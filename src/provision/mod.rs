@@ -170,6 +170,8 @@ pub struct Plan {
     pub skip: Option<String>,
     /// Something the technician should know that the step cannot change (shown as its note).
     pub note: Option<String>,
+    /// How long the change takes when it is not the step's usual [`Step::expected_min`].
+    pub expected_minutes: Option<u32>,
 }
 
 impl Plan {
@@ -192,6 +194,7 @@ impl Plan {
 
     pub fn merge(&mut self, other: Plan) {
         self.note = self.note.take().or(other.note);
+        self.expected_minutes = self.expected_minutes.max(other.expected_minutes);
         self.actions.extend(other.actions);
         self.diffs.extend(other.diffs);
         self.reason.extend(other.reason);
@@ -372,12 +375,13 @@ fn run_step(
     if plan.is_unchanged() {
         return rep;
     }
-    rep.expected_minutes = Some(step.expected_minutes(facts));
+    let expected = plan.expected_minutes.unwrap_or_else(|| step.expected_minutes(facts));
+    rep.expected_minutes = Some(expected);
     if mode.check {
         rep.status = Status::WouldChange;
         return rep;
     }
-    let eta = match step.expected_minutes(facts) {
+    let eta = match expected {
         0 => String::new(),
         m => format!(" (expected ~{m} min)"),
     };

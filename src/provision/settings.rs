@@ -32,6 +32,10 @@ pub struct ProvisionSettings {
     pub onnxruntime: bool,
     /// A pins file replacing provisioning/onnxruntime.toml (a mirror's wheels, with their hashes).
     pub onnxruntime_pins: Option<std::path::PathBuf>,
+    /// Build ONNX Runtime on the Jetson from its pinned source with --use_tensorrt
+    /// (provisioning/onnxruntime-source.toml) instead of installing the wheel: for JetPack 5,
+    /// whose newest wheel is too old. Hours of building; needs CUDA 11.8 or newer.
+    pub onnxruntime_from_source: bool,
 }
 
 impl Default for ProvisionSettings {
@@ -46,6 +50,7 @@ impl Default for ProvisionSettings {
             jetson_clocks: false,
             onnxruntime: false,
             onnxruntime_pins: None,
+            onnxruntime_from_source: false,
         }
     }
 }

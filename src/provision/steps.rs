@@ -14,7 +14,7 @@ const ROS_LIST: &str = include_str!("../../provisioning/ros/ros-noetic.list");
 const UDEV_RULES: &str = include_str!("../../provisioning/udev/99-realsense-libusb.rules");
 const BUILD_LIBREALSENSE: &str = include_str!("../../provisioning/scripts/build-librealsense.sh");
 const BUILD_ROS_WS: &str = include_str!("../../provisioning/scripts/build-ros-workspace.sh");
-const FETCH_PINNED: &str = include_str!("../../provisioning/scripts/fetch-pinned.sh");
+pub(super) const FETCH_PINNED: &str = include_str!("../../provisioning/scripts/fetch-pinned.sh");
 const JETSON_CLOCKS_UNIT: &str = include_str!("../../provisioning/systemd/jetson-clocks.service");
 const RUNTIME_UNIT: &str = include_str!("../../provisioning/systemd/pepper-kit.service");
 const NAOQI_CONF: &str = include_str!("../../provisioning/naoqi/naoqi.conf");
@@ -103,7 +103,15 @@ fn fill(template: &str, vars: &[(&str, &str)]) -> String {
 }
 
 /// The plan that makes `path` hold `content` with `mode` and owner.
-fn file(ctx: &mut Ctx, path: &str, content: &str, mode: u32, owner: &str, group: &str, secret: bool) -> Result<Plan> {
+pub(super) fn file(
+    ctx: &mut Ctx,
+    path: &str,
+    content: &str,
+    mode: u32,
+    owner: &str,
+    group: &str,
+    secret: bool,
+) -> Result<Plan> {
     // Paths and owners come from this code or from validated input; refuse anything else
     // before it reaches a root command.
     if !path.starts_with('/') || path.split('/').any(|c| c == "..") || path.chars().any(char::is_control) {
@@ -529,7 +537,7 @@ fn realsense_udev(ctx: &mut Ctx) -> Result<Plan> {
 
 /// The scripts of a build in place; `check` (run when they are) says what is not as pinned.
 /// Any difference runs `run`.
-fn build(ctx: &mut Ctx, files: &[(&str, &str, u32)], check: Vec<String>, run: Job) -> Result<Plan> {
+pub(super) fn build(ctx: &mut Ctx, files: &[(&str, &str, u32)], check: Vec<String>, run: Job) -> Result<Plan> {
     let mut plan = Plan::unchanged();
     for (name, content, mode) in files {
         plan.merge(file(ctx, &format!("{KIT_DIR}/provisioning/{name}"), content, *mode, "root", "root", false)?);
@@ -551,7 +559,7 @@ fn build(ctx: &mut Ctx, files: &[(&str, &str, u32)], check: Vec<String>, run: Jo
     Ok(plan)
 }
 
-fn strings(v: &[&str]) -> Vec<String> {
+pub(super) fn strings(v: &[&str]) -> Vec<String> {
     v.iter().map(|s| s.to_string()).collect()
 }
 

@@ -358,6 +358,12 @@ fn make_jetson(d: &Path, jetpack: JetPack) {
     std::fs::copy(root().join("tests/jetson-sim/tensorrt/trtexec"), trt.join("trtexec")).unwrap();
     // What the simulated git, rosdep and catkin_make know (vendored from upstream).
     sh(Command::new("cp").arg("-a").arg(root().join("tests/jetson-sim/data/.")).arg(&data));
+    // ONNX Runtime's source and PyPI's cmake, kept by hand (tests/jetson-sim/onnxruntime/README.md).
+    sh(Command::new("cp")
+        .arg("-a")
+        .arg(root().join("tests/jetson-sim/onnxruntime/git"))
+        .arg(data.join("git/onnxruntime")));
+    sh(Command::new("cp").arg("-a").arg(root().join("tests/jetson-sim/onnxruntime/pypi.txt")).arg(&data));
 }
 
 /// The RealSense D435i's USB link speed in Mb/s (sysfs `speed`).
