@@ -10,8 +10,9 @@ use super::Output;
 use super::connect::ConnectArgs;
 use super::kit_cmd::KitArgs;
 use crate::config::Settings;
-use crate::doctor::{self, gather, rates};
+use crate::doctor::{self, gather};
 use crate::error::{Error, Result};
+use crate::ros::rates;
 
 #[derive(Debug, Args)]
 pub struct DoctorArgs {

@@ -13,6 +13,7 @@ pub(crate) mod images;
 mod model_cmd;
 mod output;
 mod perceive;
+mod ros_cmd;
 mod run_cmd;
 pub mod sequence;
 
@@ -66,6 +67,9 @@ pub enum Commands {
     /// ROS1 bag files: summarise one.
     #[command(subcommand)]
     Bag(bag_cmd::BagCommand),
+    /// ROS topics: their rates (`ros hz`).
+    #[command(subcommand)]
+    Ros(ros_cmd::RosCommand),
     /// The technician's commands (not in the robot's binary).
     #[cfg(feature = "host")]
     #[command(flatten)]
@@ -205,6 +209,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Commands::Model(cmd) => model_cmd::run(cmd, &mut settings, &out),
         Commands::Config(cmd) => config_cmd::run(cmd, &settings, &out),
         Commands::Bag(cmd) => bag_cmd::run(cmd, &settings, &out),
+        Commands::Ros(cmd) => ros_cmd::run(cmd, &out),
         #[cfg(feature = "host")]
         Commands::Host(cmd) => host::run(cmd, &settings, &out),
     }

@@ -7,7 +7,6 @@
 use std::time::Duration;
 
 use super::judge::{self, EngineContext, SshFailure};
-use super::rates;
 use super::status::{SERVICE, STATUS_PATH};
 use super::{CHECKS, Check, Outcome};
 use crate::error::{Error, Result};
@@ -16,6 +15,7 @@ use crate::provision::{Ctx, Plan, Wanted, steps};
 use crate::remote::Target;
 use crate::remote::facts::Facts;
 use crate::remote::sudo::Host;
+use crate::ros::rates::{self, TopicRate};
 
 /// What the doctor checks against.
 #[derive(Clone, Debug)]
@@ -97,7 +97,7 @@ pub fn doctor(connect: impl FnOnce() -> Result<Box<dyn Target>>, opts: &Options)
         return Outcomes { checks, unreachable: None };
     }
     let device = device_checks(&mut host, &facts, opts);
-    checks.extend(ros_checks(opts));
+    checks.extend(ros_checks(&mut host, opts));
     let unreachable = match device {
         Ok(more) => {
             checks.extend(more);
@@ -233,16 +233,26 @@ fn engine(host: &mut Host, facts: &Facts) -> Result<Check> {
     Ok(judge::engine(&ctx))
 }
 
-/// The ROS master and the rates of `/joint_states` and the camera topics.
-fn ros_checks(opts: &Options) -> Vec<Check> {
-    let uri = &opts.ros_master;
+/// The ROS master and the rates of `/joint_states` and the camera topics, received on the
+/// Jetson by its deployed pepper-kit (`ros hz`, next to the master and the camera: no image
+/// crosses the network); from this machine when no deployed binary has the command.
+fn ros_checks(host: &mut Host, opts: &Options) -> Vec<Check> {
     let joint = rates::global("joint_states");
     let mut topics = vec![joint.clone()];
     topics.extend(opts.camera_topics.iter().cloned());
     let window = opts.ros_window.as_secs_f64();
-    match rates::measure(uri, &topics, opts.ros_window) {
+    let (uri, vantage, measured) = match measure_on_device(host, opts, &topics) {
+        Some((uri, result)) => (uri, "on the Jetson".to_string(), result),
+        None => (
+            opts.ros_master.clone(),
+            "from this machine (no deployed pepper-kit with `ros hz` on the Jetson)".to_string(),
+            rates::measure(&opts.ros_master, &topics, opts.ros_window),
+        ),
+    };
+    let uri = format!("{uri} ({vantage})");
+    match measured {
         Err(e) => {
-            let mut checks = vec![judge::ros_master(uri, &Err(e))];
+            let mut checks = vec![judge::ros_master(&uri, &Err(e))];
             for name in ["joint-states", "camera-topics"] {
                 checks.push(Check::new(name, Outcome::skip("the ROS master does not answer (see ros-master)"), ""));
             }
@@ -251,13 +261,14 @@ fn ros_checks(opts: &Options) -> Vec<Check> {
         Ok(measured) => {
             let (joint_rates, camera): (Vec<_>, Vec<_>) = measured.into_iter().partition(|r| r.topic == joint);
             vec![
-                judge::ros_master(uri, &Ok(())),
+                judge::ros_master(&uri, &Ok(())),
                 judge::topic_rates(
                     "joint-states",
                     &joint_rates,
                     judge::MIN_JOINT_STATES_HZ,
                     "naoqi-driver.service",
                     window,
+                    &vantage,
                 ),
                 judge::topic_rates(
                     "camera-topics",
@@ -265,8 +276,46 @@ fn ros_checks(opts: &Options) -> Vec<Check> {
                     judge::MIN_CAMERA_TOPIC_HZ,
                     "realsense-camera.service",
                     window,
+                    &vantage,
                 ),
             ]
         }
     }
+}
+
+/// The deployed runtime, which has `ros hz`.
+const DEPLOYED_BIN: &str = "/opt/pepper-kit/current/bin/pepper-kit";
+
+/// The master's port in `uri` (`http://host:PORT`), 11311 when none is given.
+fn master_port(uri: &str) -> u16 {
+    let authority = uri.split("://").nth(1).unwrap_or(uri).split('/').next().unwrap_or("");
+    authority.rsplit_once(':').and_then(|(_, p)| p.parse().ok()).unwrap_or(11311)
+}
+
+/// `ros hz` run on the Jetson by its deployed pepper-kit against the master on its own loopback
+/// (the master's port from `--ros-master`): the master's URI there and the rates, or why the
+/// master did not answer; `None` when there is no deployed binary with the command (or the
+/// session failed), so this machine measures instead.
+fn measure_on_device(
+    host: &mut Host,
+    opts: &Options,
+    topics: &[String],
+) -> Option<(String, std::result::Result<Vec<TopicRate>, String>)> {
+    let uri = format!("http://127.0.0.1:{}", master_port(&opts.ros_master));
+    let seconds = format!("{}", opts.ros_window.as_secs_f64());
+    let mut argv = vec!["env", "ROS_IP=127.0.0.1", DEPLOYED_BIN, "--json", "ros", "hz", "--master", &uri];
+    argv.extend(["--seconds", &seconds]);
+    argv.extend(topics.iter().map(String::as_str));
+    let out = host.run(&argv).ok()?;
+    let stdout = out.stdout_str();
+    if out.success() {
+        let rates: Vec<TopicRate> = stdout.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+        return (rates.len() == topics.len()).then_some((uri, Ok(rates)));
+    }
+    // The command ran and the master did not answer (exit 3, its error names the master).
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    (out.status == 3 && stderr.contains("the ROS master at")).then(|| {
+        let why = stderr.lines().find(|l| l.contains("the ROS master at")).unwrap_or("").trim().to_string();
+        (uri, Err(why))
+    })
 }

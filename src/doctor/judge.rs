@@ -10,6 +10,7 @@ use super::{Check, Outcome};
 use crate::error::{Error, Result};
 use crate::provision::Plan;
 use crate::remote::facts::{Facts, QSPI_UPDATE_ADVICE, QspiSupport, qspi_supports};
+use crate::ros::rates::TopicRate;
 
 /// Where an SSH connection failed: the host answered and refused us (a changed or unknown host
 /// key, a refused login: a check that fails), or it could not be reached at all.
@@ -580,13 +581,14 @@ pub fn ros_master(uri: &str, result: &std::result::Result<(), String>) -> Check 
 }
 
 /// Every topic of `rates` at `min_hz` or more; a silent or slow one fails naming `unit`, the
-/// service that publishes it.
+/// service that publishes it. `vantage` says where they were received (`on the Jetson`).
 pub fn topic_rates(
     name: &'static str,
-    rates: &[super::rates::TopicRate],
+    rates: &[TopicRate],
     min_hz: f64,
     unit: &str,
     window_s: f64,
+    vantage: &str,
 ) -> Check {
     let seen: Vec<String> = rates
         .iter()
@@ -595,7 +597,7 @@ pub fn topic_rates(
             None => format!("{} {} messages", r.topic, r.messages),
         })
         .collect();
-    let detail = format!("over {window_s:.0} s, at least {min_hz} Hz wanted: {}", seen.join(", "));
+    let detail = format!("{vantage}, over {window_s:.0} s, at least {min_hz} Hz wanted: {}", seen.join(", "));
     let bad: Vec<String> = rates
         .iter()
         .filter_map(|r| match r.hz {
@@ -623,7 +625,6 @@ pub fn topic_rates(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::doctor::rates::TopicRate;
 
     fn why(c: &Check) -> String {
         match &c.outcome {
@@ -802,11 +803,25 @@ mod tests {
     fn topic_rates_fail_naming_the_publishing_service() {
         let r = |topic: &str, messages: u64, hz: Option<f64>| TopicRate { topic: topic.into(), messages, hz };
         assert!(
-            topic_rates("joint-states", &[r("/joint_states", 45, Some(15.0))], 10.0, "naoqi-driver.service", 3.0)
-                .outcome
-                .is_pass()
+            topic_rates(
+                "joint-states",
+                &[r("/joint_states", 45, Some(15.0))],
+                10.0,
+                "naoqi-driver.service",
+                3.0,
+                "here"
+            )
+            .outcome
+            .is_pass()
         );
-        let slow = topic_rates("joint-states", &[r("/joint_states", 20, Some(6.5))], 10.0, "naoqi-driver.service", 3.0);
+        let slow = topic_rates(
+            "joint-states",
+            &[r("/joint_states", 20, Some(6.5))],
+            10.0,
+            "naoqi-driver.service",
+            3.0,
+            "here",
+        );
         match slow.outcome {
             Outcome::Fail { why, fix } => {
                 assert!(why.contains("/joint_states is at 6.5 Hz, below 10 Hz"), "{why}");
@@ -816,10 +831,10 @@ mod tests {
         }
         let cams = [r("/a", 90, Some(30.0)), r("/b", 0, None)];
         assert_eq!(
-            why(&topic_rates("camera-topics", &cams, 25.0, "realsense-camera.service", 3.0)),
+            why(&topic_rates("camera-topics", &cams, 25.0, "realsense-camera.service", 3.0, "here")),
             "nothing on /b in 3 s"
         );
-        assert!(why(&topic_rates("t", &[r("/c", 1, None)], 25.0, "x", 3.0)).contains("only 1 message"));
+        assert!(why(&topic_rates("t", &[r("/c", 1, None)], 25.0, "x", 3.0, "here")).contains("only 1 message"));
         assert!(ros_master("http://j:11311", &Ok(())).outcome.is_pass());
         assert!(why(&ros_master("http://j:11311", &Err("refused".into()))).contains("http://j:11311 does not answer"));
     }

@@ -7,7 +7,6 @@
 
 pub mod gather;
 pub mod judge;
-pub mod rates;
 pub mod status;
 
 use serde::Serialize;

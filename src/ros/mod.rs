@@ -17,6 +17,7 @@ pub mod msgs;
 pub mod names;
 pub mod node;
 pub mod publish;
+pub mod rates;
 pub mod replay;
 pub mod settings;
 pub mod status_file;

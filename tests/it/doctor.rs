@@ -121,6 +121,13 @@ fn deploy_and_build_engine(s: &Sshd, jp: JetPack) {
     std::fs::create_dir_all(&share).unwrap();
     let model = std::fs::read(root().join("models/yolo11n-pose-dynamic.onnx")).unwrap();
     std::fs::write(share.join("yolo11n-pose-dynamic.onnx"), &model).unwrap();
+    // The deployed binary: this machine's, which the doctor runs on the Jetson for `ros hz`.
+    let bin = kit.join("releases/0.1.0-0a1b2c3d/bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_pepper-kit"));
+    if std::fs::hard_link(exe, bin.join("pepper-kit")).is_err() {
+        std::fs::copy(exe, bin.join("pepper-kit")).unwrap();
+    }
     std::os::unix::fs::symlink("releases/0.1.0-0a1b2c3d", kit.join("current")).unwrap();
     let model_sha = sha256sum(&model);
     // The simulated Jetsons' TensorRT packages: 8.5.2.2 (JetPack 5.1.3), 10.3.0.30 (JetPack 6.2).
@@ -245,6 +252,10 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     assert_eq!((summary["passed"].as_u64(), summary["failed"].as_u64()), (Some(16), Some(0)));
     // rostopic pub -r 15: measured from the host within 2 Hz of it.
     let rates = check(&all, "joint-states")["detail"].as_str().unwrap().to_string();
+    // Received on the Jetson, by its deployed pepper-kit, from the master on its loopback.
+    assert!(rates.starts_with("on the Jetson, over 3 s"), "{rates}");
+    let m = check(&all, "ros-master")["detail"].as_str().unwrap().to_string();
+    assert_eq!(m, format!("http://127.0.0.1:{} (on the Jetson) answers", master.port));
     let hz: f64 = rates.split("/joint_states ").nth(1).and_then(|r| r.split(' ').next()).unwrap().parse().unwrap();
     assert!((hz - 15.0).abs() < 2.0, "{rates}");
     assert!(check(&all, "naoqi")["detail"].as_str().unwrap().contains("login itself (qi protocol) is not tried"));
@@ -315,6 +326,14 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     let _joint_only = Publishers(vec![Proc::spawn(cmd, master.home.path(), "rostopic-pub")]);
     let c = only_fails(&doctor(&s, &master, &kh), "camera-topics", "realsense-camera.service");
     assert!(c["why"].as_str().unwrap().contains("nothing on /camera/color/image_raw"), "{c}");
+    // No deployed binary: this machine listens instead, and says so.
+    let deployed = s.path("opt/pepper-kit/releases/0.1.0-0a1b2c3d/bin/pepper-kit");
+    std::fs::rename(&deployed, s.path("pepper-kit.away")).unwrap();
+    let o = doctor(&s, &master, &kh);
+    let j = check(&checks(&o), "joint-states").clone();
+    assert_eq!(j["outcome"], "pass", "{j}");
+    assert!(j["detail"].as_str().unwrap().starts_with("from this machine (no deployed pepper-kit"), "{j}");
+    std::fs::rename(s.path("pepper-kit.away"), &deployed).unwrap();
 
     // A changed host key: the ssh check fails (exit 1, not 3), everything else is skipped.
     let other = s.path("other_key");

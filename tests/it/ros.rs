@@ -545,3 +545,34 @@ fn run_stops_on_sigterm_while_its_master_is_gone() {
     assert!(out.status.success(), "{}", out.stderr);
     eprintln!("stopped {:.2} s after SIGTERM", asked.elapsed().as_secs_f64());
 }
+
+#[test]
+fn ros_hz_gives_each_topics_rate_and_exit_3_without_a_master() {
+    let _serial = serial();
+    let master = Master::start();
+    let mut cmd = Command::new("/usr/bin/rostopic");
+    master.env(&mut cmd).args(["pub", "-r", "20", "/chatter", "std_msgs/String", "data: hi"]);
+    let _pub = super::rosenv::Proc::spawn(cmd, master.home.path(), "rostopic-pub");
+    let hz = |uri: &str| {
+        Command::new(env!("CARGO_BIN_EXE_pepper-kit"))
+            .args(["--json", "ros", "hz", "chatter", "/silent", "--master", uri, "--seconds", "3"])
+            .env("ROS_IP", "127.0.0.1")
+            .output()
+            .unwrap()
+    };
+    // rostopic pub -r 20 is the truth: 20 Hz within 10 %, however late the first message came.
+    let o = hz(&master.uri());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = lines(&String::from_utf8_lossy(&o.stdout));
+    assert_eq!(v.len(), 2, "{v:?}");
+    assert_eq!(v[0]["topic"], "/chatter");
+    let got = v[0]["hz"].as_f64().unwrap();
+    assert!((got - 20.0).abs() < 2.0, "{got}");
+    assert!(v[0]["messages"].as_u64().unwrap() >= 30, "{}", v[0]);
+    assert_eq!((v[1]["messages"].as_u64(), v[1]["hz"].is_null()), (Some(0), true), "{}", v[1]);
+    // No master there: exit 3, naming it.
+    drop(master);
+    let o = hz("http://127.0.0.1:9");
+    assert_eq!(o.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the ROS master at http://127.0.0.1:9"));
+}

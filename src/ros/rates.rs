@@ -1,14 +1,15 @@
-//! ROS topic rates measured from this machine: a ROS node (roslibrust, no Python) on the
-//! robot's master subscribes to each topic as raw bytes (any type) for a few seconds and counts
+//! ROS topic rates as the machine it runs on receives them: a ROS node (roslibrust, no Python)
+//! on a master subscribes to each topic as raw bytes (any type) for a few seconds and counts
 //! what arrives. The rate is over the span from the first message to the last, so the time a
-//! publisher takes to connect does not lower it.
+//! publisher takes to connect does not lower it. `pepper-kit ros hz` on the Jetson (which the
+//! doctor runs there, next to the camera) and the doctor's own fallback from this machine.
 
 use std::time::{Duration, Instant};
 
 use roslibrust::ros1::NodeHandle;
 
 /// What arrived on one topic.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TopicRate {
     pub topic: String,
     pub messages: u64,
