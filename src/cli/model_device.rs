@@ -227,10 +227,7 @@ fn plan(args: &BuildArgs, settings: &mut Settings) -> Result<BuildPlan> {
         references.push((name, read(p)?));
     }
     let calib_cache = args.calib_cache.as_deref().map(read).transpose()?;
-    let power_mode = match &args.power_mode {
-        Some(m) => m.clone(),
-        None => crate::kit::Kit::load(args.kit.as_deref())?.0.jetson.configured_mode,
-    };
+    let power_mode = crate::kit::Kit::power_mode(args.power_mode.as_deref(), args.kit.as_deref())?;
     use sha2::Digest;
     Ok(BuildPlan {
         model_name,

@@ -56,10 +56,7 @@ pub struct ProvisionArgs {
 }
 
 pub fn run(args: ProvisionArgs, settings: &crate::config::Settings, out: &Output) -> Result<()> {
-    let power_mode = match &args.power_mode {
-        Some(m) => m.clone(),
-        None => crate::kit::Kit::load(args.kit.as_deref())?.0.jetson.configured_mode,
-    };
+    let power_mode = crate::kit::Kit::power_mode(args.power_mode.as_deref(), args.kit.as_deref())?;
     let authorize_keys = match &args.authorize_key {
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;

@@ -283,9 +283,6 @@ fn ros_checks(host: &mut Host, opts: &Options) -> Vec<Check> {
     }
 }
 
-/// The deployed runtime, which has `ros hz`.
-const DEPLOYED_BIN: &str = "/opt/pepper-kit/current/bin/pepper-kit";
-
 /// The master's port in `uri` (`http://host:PORT`), 11311 when none is given.
 fn master_port(uri: &str) -> u16 {
     let authority = uri.split("://").nth(1).unwrap_or(uri).split('/').next().unwrap_or("");
@@ -303,7 +300,9 @@ fn measure_on_device(
 ) -> Option<(String, std::result::Result<Vec<TopicRate>, String>)> {
     let uri = format!("http://127.0.0.1:{}", master_port(&opts.ros_master));
     let seconds = format!("{}", opts.ros_window.as_secs_f64());
-    let mut argv = vec!["env", "ROS_IP=127.0.0.1", DEPLOYED_BIN, "--json", "ros", "hz", "--master", &uri];
+    // The deployed runtime, which has `ros hz`.
+    let deployed = format!("{}/bin/pepper-kit", crate::deploy::layout::CURRENT);
+    let mut argv = vec!["env", "ROS_IP=127.0.0.1", &deployed, "--json", "ros", "hz", "--master", &uri];
     argv.extend(["--seconds", &seconds]);
     argv.extend(topics.iter().map(String::as_str));
     let out = host.run(&argv).ok()?;
@@ -312,10 +311,10 @@ fn measure_on_device(
         let rates: Vec<TopicRate> = stdout.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
         return (rates.len() == topics.len()).then_some((uri, Ok(rates)));
     }
-    // The command ran and the master did not answer (exit 3, its error names the master).
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    (out.status == 3 && stderr.contains("the ROS master at")).then(|| {
-        let why = stderr.lines().find(|l| l.contains("the ROS master at")).unwrap_or("").trim().to_string();
-        (uri, Err(why))
-    })
+    // The command ran and the master did not answer: its JSON error (exit 3) names the master.
+    let why = stdout
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find_map(|v| v["error"].as_str().filter(|e| e.starts_with("the ROS master at")).map(str::to_string))?;
+    (out.status == 3).then_some((uri, Err(why)))
 }

@@ -280,8 +280,8 @@ fn wrong_power_mode(host: &str, plan: &BuildPlan, facts: &Facts) -> Error {
         .and_then(|j| j.power_mode.as_ref())
         .map(|m| format!("{} ({})", m.name, m.id))
         .unwrap_or_else(|| "unknown (nvpmodel -q printed none)".into());
-    let fix = match j.and_then(|j| j.power_modes.iter().find(|(_, n)| *n == plan.power_mode)) {
-        Some((id, _)) => format!("`sudo nvpmodel -m {id}` (or `pepper-kit provision`), then build again"),
+    let fix = match j.and_then(|j| j.mode_id(&plan.power_mode)) {
+        Some(id) => format!("`sudo nvpmodel -m {id}` (or `pepper-kit provision`), then build again"),
         None => format!("{} has no {} mode in /etc/nvpmodel.conf: pass --power-mode", host, plan.power_mode),
     };
     Error::CheckFailed(format!(

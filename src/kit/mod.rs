@@ -428,6 +428,15 @@ impl Kit {
         Ok(kit)
     }
 
+    /// The power mode `chosen` on the command line, else the `jetson.configured_mode` of the kit
+    /// [`Kit::load`] finds from `explicit`.
+    pub fn power_mode(chosen: Option<&str>, explicit: Option<&Path>) -> Result<String> {
+        match chosen {
+            Some(m) => Ok(m.to_string()),
+            None => Ok(Kit::load(explicit)?.0.jetson.configured_mode),
+        }
+    }
+
     /// Loads `explicit`, else `./kit.toml` when it exists, else the built-in kit.
     pub fn load(explicit: Option<&Path>) -> Result<(Kit, KitSource)> {
         let path = match explicit {

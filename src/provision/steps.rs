@@ -257,7 +257,7 @@ fn ssh_key(ctx: &mut Ctx) -> Result<Plan> {
 fn power_mode(ctx: &mut Ctx) -> Result<Plan> {
     let j = ctx.facts.jetson.as_ref().ok_or_else(|| Error::usage("not a Jetson"))?;
     let want = &ctx.wanted.power_mode;
-    let Some((id, _)) = j.power_modes.iter().find(|(_, n)| n == want) else {
+    let Some(id) = j.mode_id(want) else {
         let names: Vec<&str> = j.power_modes.iter().map(|(_, n)| n.as_str()).collect();
         return Err(Error::usage(format!("power mode {want:?} is not in /etc/nvpmodel.conf ({})", names.join(", ")))
             .with_hint("choose one with --power-mode, or set jetson.configured_mode in the kit description"));
@@ -265,7 +265,7 @@ fn power_mode(ctx: &mut Ctx) -> Result<Plan> {
     let q = ctx.host.run(&["nvpmodel", "-q"])?;
     let now = crate::remote::facts::parse_nvpmodel_query(&String::from_utf8_lossy(&q.stdout));
     let mut plan = Plan::unchanged();
-    if now.as_ref().map(|m| m.id) != Some(*id) {
+    if now.as_ref().map(|m| m.id) != Some(id) {
         let now = now.map(|m| format!("{} ({})", m.name, m.id)).unwrap_or_else(|| "unknown".into());
         plan.add(
             format!("the power mode is {now}, wanted {want} ({id})"),

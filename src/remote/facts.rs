@@ -54,6 +54,13 @@ pub struct JetsonFacts {
     pub qspi_firmware: Option<QspiFirmware>,
 }
 
+impl JetsonFacts {
+    /// The id of the power mode called `name` in /etc/nvpmodel.conf.
+    pub fn mode_id(&self, name: &str) -> Option<u32> {
+        self.power_modes.iter().find(|(_, n)| n == name).map(|(id, _)| *id)
+    }
+}
+
 /// The version of the Jetson's QSPI (UEFI) boot firmware, as `bios_version` prints it: r36
 /// firmware says `36.4.3-gcid-38968081` (`<branch>.<major>.<minor>-gcid-<build>`); r35
 /// firmware says only the revision and the build, `5.0-35550185` for JetPack 5.1.3's 35.5.0

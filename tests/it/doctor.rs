@@ -334,6 +334,13 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     assert_eq!(j["outcome"], "pass", "{j}");
     assert!(j["detail"].as_str().unwrap().starts_with("from this machine (no deployed pepper-kit"), "{j}");
     std::fs::rename(s.path("pepper-kit.away"), &deployed).unwrap();
+    // No master at that port: the Jetson's `ros hz` says so, and the rates are skipped.
+    let nowhere = Master::planned();
+    let o = doctor(&s, &nowhere, &kh);
+    let c = only_fails(&o, "ros-master", "ros-master.service");
+    let why = c["why"].as_str().unwrap();
+    assert!(why.contains(&format!("http://127.0.0.1:{} (on the Jetson) does not answer", nowhere.port)), "{c}");
+    assert_eq!(check(&checks(&o), "camera-topics")["outcome"], "skip");
 
     // A changed host key: the ssh check fails (exit 1, not 3), everything else is skipped.
     let other = s.path("other_key");
