@@ -2,10 +2,11 @@
 # Builds ONNX Runtime's onnxruntime-gpu wheel at its pinned commit with the TensorRT and CUDA
 # providers, as ONNX Runtime's build documentation does it for Jetson, and installs it into the
 # runtime's venv (/opt/pepper-kit/.venv), from the file, without its Python dependencies.
-# Usage: build-onnxruntime.sh URL REF COMMIT VERSION CUDA_HOME
+# Usage: build-onnxruntime.sh URL REF COMMIT VERSION CUDA_HOME GCC
 #   CUDA_HOME: /usr/local/cuda-X.Y, chosen by provision (11.8 or newer).
+#   GCC: the GCC major version to build with on Ubuntu 20.04 (the pin's min_gcc, 10).
 set -euo pipefail
-url="$1"; ref="$2"; commit="$3"; version="$4"; cuda="$5"
+url="$1"; ref="$2"; commit="$3"; version="$4"; cuda="$5"; gcc="$6"
 here=/opt/pepper-kit/provisioning
 work=/opt/pepper-kit/build
 venv=/opt/pepper-kit/.venv
@@ -21,7 +22,7 @@ export PATH="$work/cmake-venv/bin:$cuda/bin:$PATH" CUDACXX="$cuda/bin/nvcc"
 # GCC > 9.4 (ONNX Runtime 1.17 and newer on JetPack 5): Ubuntu 20.04's default is 9.4.
 . /etc/os-release
 if [ "$VERSION_ID" = 20.04 ]; then
-    export CC=gcc-10 CXX=g++-10 CUDAHOSTCXX=g++-10
+    export CC="gcc-$gcc" CXX="g++-$gcc" CUDAHOSTCXX="g++-$gcc"
 fi
 cd onnxruntime
 rm -rf build/Linux/Release/dist

@@ -262,11 +262,15 @@ pub fn plan(ctx: &mut Ctx) -> Result<Plan> {
 /// CUDA (`pin.cuda`).
 fn source_plan(ctx: &mut Ctx, pin: &Pin) -> Result<Plan> {
     let src = source_pin();
+    let min = major_minor(&src.min_cuda).expect("min_cuda is X.Y");
     let refuse = |why: String| {
+        let (x, y) = min;
         Error::usage(format!("ONNX Runtime {} cannot be built from source on this Jetson: {why}", src.version)).with_hint(
-            "install NVIDIA's CUDA upgrade for Jetson with its compat libraries (`apt-get install cuda-toolkit-11-8 cuda-compat-11-8` \
-             from NVIDIA's CUDA repository for Jetson; NVIDIA's blog \"Simplifying CUDA Upgrades for NVIDIA Jetson Users\"), \
-             or flash JetPack 6, whose onnxruntime-gpu wheel is pinned",
+            format!(
+                "install NVIDIA's CUDA upgrade for Jetson with its compat libraries (`apt-get install cuda-toolkit-{x}-{y} \
+                 cuda-compat-{x}-{y}` from NVIDIA's CUDA repository for Jetson; NVIDIA's blog \"Simplifying CUDA Upgrades \
+                 for NVIDIA Jetson Users\"), or flash JetPack 6, whose onnxruntime-gpu wheel is pinned"
+            ),
         )
     };
     let listing = ctx.host.run(&["dpkg-query", "-W", "-f", "${Package}\\n"])?;
@@ -277,7 +281,6 @@ fn source_plan(ctx: &mut Ctx, pin: &Pin) -> Result<Plan> {
     if let (true, false, Some(v)) = (cudas.is_empty(), listing.lines().any(|l| l.trim() == "nvidia-jetpack"), native) {
         cudas.push(Cuda { version: v, compat: false });
     }
-    let min = major_minor(&src.min_cuda).expect("min_cuda is X.Y");
     let cuda = choose_cuda(&cudas, min, native).map_err(refuse)?;
     let home = cuda.home();
     let mut deps = vec![
@@ -327,7 +330,16 @@ fn source_plan(ctx: &mut Ctx, pin: &Pin) -> Result<Plan> {
         check,
         Job::new(
             "onnxruntime",
-            super::steps::strings(&["bash", &script, &src.url, &src.git_ref, &src.commit, &src.version, &home]),
+            super::steps::strings(&[
+                "bash",
+                &script,
+                &src.url,
+                &src.git_ref,
+                &src.commit,
+                &src.version,
+                &home,
+                &src.min_gcc.to_string(),
+            ]),
         ),
     )?;
     if build.actions.iter().any(|a| matches!(a, Action::Job(_))) {

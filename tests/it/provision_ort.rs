@@ -199,7 +199,7 @@ fn the_source_build_script_fails_where_the_real_build_would() {
     let script = std::fs::read_to_string(root().join("provisioning/scripts/build-onnxruntime.sh")).unwrap();
     let src = pepper_kit::provision::onnxruntime::source_pin();
     let mut h = s.root_host();
-    let rerun = |h: &mut pepper_kit::remote::sudo::Host, text: &str, cmake: &str| {
+    let rerun_with = |h: &mut pepper_kit::remote::sudo::Host, text: &str, cmake: &str, gcc: &str| {
         h.write_root("/opt/pepper-kit/provisioning/mutated.sh", text.as_bytes(), 0o755, "root", "root").unwrap();
         h.write_root("/opt/pepper-kit/provisioning/onnxruntime-cmake.txt", cmake.as_bytes(), 0o644, "root", "root")
             .unwrap();
@@ -212,10 +212,13 @@ fn the_source_build_script_fails_where_the_real_build_would() {
                 &src.commit,
                 &src.version,
                 "/usr/local/cuda-11.8",
+                gcc,
             ])
             .unwrap();
         (r.status, format!("{}{}", r.stdout_str(), String::from_utf8_lossy(&r.stderr)))
     };
+    let gcc = src.min_gcc.to_string();
+    let rerun = |h: &mut pepper_kit::remote::sudo::Host, text: &str, cmake: &str| rerun_with(h, text, cmake, &gcc);
     let good_cmake = format!("{}\n", src.cmake_requirement);
     // The shipped script, run again by hand: it succeeds (the checkout is kept).
     let (status, out) = rerun(&mut h, &script, &good_cmake);
@@ -229,7 +232,7 @@ fn the_source_build_script_fails_where_the_real_build_would() {
     for (from, to, says) in [
         (" --allow_running_as_root", "", "Running as root is not allowed"),
         ("export PATH=\"$work/cmake-venv/bin:", "export PATH=\"", "You are running version 3.16.3"),
-        ("export CC=gcc-10 CXX=g++-10 CUDAHOSTCXX=g++-10", "true", "GCC>9.4 is required"),
+        ("export CC=\"gcc-$gcc\" CXX=\"g++-$gcc\" CUDAHOSTCXX=\"g++-$gcc\"", "true", "GCC>9.4 is required"),
         ("CMAKE_CUDA_ARCHITECTURES=87 ", "", "sm_87"),
     ] {
         assert!(script.contains(from), "{from:?}");
@@ -237,4 +240,8 @@ fn the_source_build_script_fails_where_the_real_build_would() {
         assert_ne!(status, 0, "{from:?} removed still builds: {out}");
         assert!(out.contains(says), "{from:?}: {out}");
     }
+    // The GCC the script is given is the one it builds with: Ubuntu 20.04's own 9 fails.
+    let (status, out) = rerun_with(&mut h, &script, &good_cmake, "9");
+    assert_ne!(status, 0, "{out}");
+    assert!(out.contains("CXX=g++-9") && out.contains("GCC>9.4 is required"), "{out}");
 }
