@@ -11,8 +11,9 @@
 //!   once in target/bench-frames from the sample photos, shifted and cropped so each differs)
 //!   through the code `pepper-kit detect` runs ([`pepper_kit::cli::sequence`]): file decoding,
 //!   preprocessing, the network, decode + NMS, then lift/orient/track/FOV; one thread, and
-//!   pipelined (decoding a frame ahead on a second thread). Frames per second over the whole
-//!   sequence against `1 / session.run` measured in the same run;
+//!   pipelined (decoding a frame ahead on a second thread). Frames per second against
+//!   `1 / session.run`, the two timed in turns within each pass ([`Interleaved`]), with a
+//!   control that times the bare network against itself the same way;
 //! - rect against square: the people found on the two sample photos (count, box IoU,
 //!   keypoint distances) and the speed gain;
 //! - Ultralytics' own `predict` on the same sequences (benches/ultralytics_predict.py) when a
@@ -41,10 +42,13 @@ use pepper_kit::perception::{Person2D, model::anchors_for};
 use synthetic::body::Pose;
 use synthetic::{SensorNoise, Simulator, at, d435_intrinsics};
 
+/// The rect input with ONNX Runtime's threads spinning between operators.
+const SPINNING: &str = "rect 640x384, spinning threads";
+
 /// Frames in each benchmark sequence.
 const FRAMES: usize = 60;
-/// Timed passes over each sequence (the median is reported).
-const PASSES: usize = 5;
+/// Timed passes over each sequence (pooled; the median and lowest pass are reported too).
+const PASSES: usize = 7;
 
 struct Timing {
     name: String,
@@ -83,6 +87,10 @@ fn crowd(n: usize) -> Vec<Pose> {
 
 fn median(v: &[f64]) -> f64 {
     percentile(v, 0.5)
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
 }
 
 fn percentile(v: &[f64], q: f64) -> f64 {
@@ -129,20 +137,91 @@ fn frame_files(root: &Path) -> [(&'static str, PathBuf, Vec<PathBuf>); 2] {
     })
 }
 
+/// Frames in each timed stretch of a pass; the bare network runs between two stretches.
+const STRETCH: usize = 12;
+/// Bare runs timed between two stretches (after one more that is not: see [`Interleaved`]).
+const BARE_BETWEEN: usize = 6;
+
+/// The frame and the bare network, timed in turns within one pass. This machine's speed drifts
+/// by 10-20 % within seconds (a virtual machine), so a pass of 2 s against bare runs before and
+/// after it cannot resolve a 5 % goal: the same bare network timed that way as a "sequence"
+/// gave 0.83-1.12 of itself. Instead the pass is cut into stretches of [`STRETCH`] frames with
+/// [`BARE_BETWEEN`] bare runs after each, so both see the same fraction of a second.
+///
+/// The worker keeps running ahead across the bare runs: it is [`pepper_kit::cli::sequence::AHEAD`]
+/// frames ahead when a stretch starts, as in the steady state of a long sequence. During the
+/// first bare run after a stretch it finishes the frame it had in hand; that run's excess over
+/// the mean of the bare runs after it is the stretch's work and is counted to the stretch. The
+/// first frame of a pass (the worker starting up) is left out. Both figures are means (time
+/// over count): a mean against a median would count the network's slow outliers against the
+/// frame only.
+#[derive(Default)]
+struct Interleaved {
+    frames_seen: usize,
+    counted: usize,
+    stretch_s: f64,
+    bare_ms: Vec<f64>,
+    since: Option<Instant>,
+}
+
+impl Interleaved {
+    /// After each frame: closes the stretch every [`STRETCH`] frames (and at the last frame).
+    fn after_frame(&mut self, det: &mut Detector, total: usize) {
+        self.frames_seen += 1;
+        let in_stretch = self.frames_seen - 1;
+        if self.frames_seen != 1 && !in_stretch.is_multiple_of(STRETCH) && self.frames_seen != total {
+            return;
+        }
+        let elapsed = self.since.map(|t| t.elapsed().as_secs_f64());
+        let spill = time_one(det);
+        let block: Vec<f64> = (0..BARE_BETWEEN).map(|_| time_one(det)).collect();
+        if let Some(s) = elapsed {
+            self.stretch_s += s + (spill - mean(&block)) / 1000.0;
+            self.counted = in_stretch; // frames 2 ..= frames_seen
+        }
+        self.bare_ms.extend(block);
+        self.since = Some(Instant::now());
+    }
+
+    /// Adds another pass's stretches and bare runs to these.
+    fn pool(&mut self, other: Interleaved) {
+        self.counted += other.counted;
+        self.stretch_s += other.stretch_s;
+        self.bare_ms.extend(other.bare_ms);
+    }
+
+    /// Frames per second in the stretches, the mean bare session.run (ms), and their product.
+    fn figures(&self) -> (f64, f64, f64) {
+        let fps = self.counted as f64 / self.stretch_s;
+        let bare = mean(&self.bare_ms);
+        (fps, bare, fps * bare / 1000.0)
+    }
+}
+
+/// One bare session.run on the detector's own tensor (ms).
+fn time_one(det: &mut Detector) -> f64 {
+    let t = Instant::now();
+    det.infer().unwrap();
+    t.elapsed().as_secs_f64() * 1000.0
+}
+
 /// One pass of `pepper-kit detect`'s loop over `paths` (`ahead` 0: one thread), with
-/// lift/orient/track/FOV after each frame; returns the seconds and the people found.
-fn sequence_pass(det: &mut Detector, paths: &[PathBuf], ahead: usize) -> (f64, usize) {
+/// lift/orient/track/FOV after each frame and the bare network on `image` timed between the
+/// stretches; returns the figures and the people found.
+fn sequence_pass(det: &mut Detector, image: &RgbImage, paths: &[PathBuf], ahead: usize) -> (Interleaved, usize) {
     let intr = d435_intrinsics(1.0);
     let depth =
         DepthImage { width: 1280, height: 720, data: DepthData::U16 { data: vec![2500; 1280 * 720], scale: 0.001 } };
     let mut perceiver = Perceiver::new(PerceiveParams::default(), intr, OutputFrame::default());
     let (mut people, mut stamp) = (0, 0.0);
-    let start = Instant::now();
-    let failed = detect_images_ahead(det, paths, ahead, |path, result| match result {
+    let mut timing = Interleaved::default();
+    det.preprocess(image); // the bare network's tensor; the sequence's tensors are the worker's
+    let failed = detect_images_ahead(det, paths, ahead, |det, path, result| match result {
         Ok((_, found)) => {
             people += found.len();
             stamp += 1.0 / 30.0;
             black_box(perceiver.process("f", stamp, &found, &depth).unwrap());
+            timing.after_frame(det, paths.len());
             ControlFlow::Continue(())
         }
         Err(e) => ControlFlow::Break(format!("{}: {e}", path.display())),
@@ -150,20 +229,33 @@ fn sequence_pass(det: &mut Detector, paths: &[PathBuf], ahead: usize) -> (f64, u
     if let Some(e) = failed {
         panic!("the benchmark sequence failed: {e}");
     }
-    (start.elapsed().as_secs_f64(), people)
+    (timing, people)
+}
+
+/// The method's own spread: the bare network itself as the "frame", timed as [`sequence_pass`]
+/// times a sequence (interleaved), and as a pass between bare runs before and after it.
+fn control_pass(det: &mut Detector, image: &RgbImage) -> (f64, f64) {
+    det.preprocess(image);
+    let mut timing = Interleaved::default();
+    for _ in 0..FRAMES {
+        det.infer().unwrap();
+        timing.after_frame(det, FRAMES);
+    }
+    let mut around = bare_runs(det, image, 8);
+    let t = Instant::now();
+    for _ in 0..FRAMES {
+        det.infer().unwrap();
+    }
+    let pass_fps = FRAMES as f64 / t.elapsed().as_secs_f64();
+    around.extend(bare_runs(det, image, 8));
+    (timing.figures().2, pass_fps * median(&around) / 1000.0)
 }
 
 /// The bare network: `session.run` on a preprocessed zidane frame, output not read.
 fn bare_runs(det: &mut Detector, image: &RgbImage, runs: usize) -> Vec<f64> {
     det.preprocess(image);
     det.infer().unwrap(); // warm up
-    (0..runs)
-        .map(|_| {
-            let t = Instant::now();
-            det.infer().unwrap();
-            t.elapsed().as_secs_f64() * 1000.0
-        })
-        .collect()
+    (0..runs).map(|_| time_one(det)).collect()
 }
 
 /// Pairs the people of `a` and `b` greedily by box IoU; for each pair, the IoU, the largest
@@ -223,6 +315,7 @@ fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut results = Vec::new();
     let mut sequence_table = Vec::new();
+    let mut sequence_notes = Vec::new();
     let mut notes = Vec::new();
 
     // The network and the stages around it, on zidane.jpg (1280x720).
@@ -258,38 +351,41 @@ fn main() {
             let python = std::env::var_os("PEPPER_KIT_ULTRALYTICS_PYTHON")
                 .map(PathBuf::from)
                 .unwrap_or_else(|| root.join("target/bench-venv/bin/python"));
-            let (mut bare_rect, mut bare_square) = (Vec::new(), Vec::new());
-            // Per configuration: fps, bare session.run (ms) and their product, one per pass.
-            type Passes = (Vec<f64>, Vec<f64>, Vec<f64>, usize);
+            let (mut bare_rect, mut bare_square, mut bare_spin) = (Vec::new(), Vec::new(), Vec::new());
+            // ONNX Runtime's own default, spinning threads (`onnxruntime.spinning = true`), for comparison.
+            let spinning = pepper_kit::config::RuntimeSettings { spinning: true, ..settings.onnxruntime.clone() };
+            let spin_model = PoseModel::load(&root.join("models/yolo11n-pose-dynamic.onnx"), &spinning, [640, 640]);
+            let mut spin = Detector::new(spin_model.expect("the dynamic model loaded above"), params);
+            // Per configuration: all its passes pooled, each pass's fps x session.run, people.
+            type Passes = (Interleaved, Vec<f64>, usize);
             let mut passes: std::collections::BTreeMap<(&str, &str, &str), Passes> = Default::default();
             let mut ultra: std::collections::BTreeMap<&str, (Vec<f64>, u64, String)> = Default::default();
             let mut ultra_error = None;
             for (_, _, paths) in &files {
-                for det in [&mut rect, &mut square] {
-                    sequence_pass(det, paths, pepper_kit::cli::sequence::AHEAD); // warm up
+                for det in [&mut rect, &mut square, &mut spin] {
+                    sequence_pass(det, &image, paths, pepper_kit::cli::sequence::AHEAD); // warm up
                 }
             }
+            let mut control: (Vec<f64>, Vec<f64>) = Default::default();
             // Round robin: every configuration once per round, so that they all see the same
-            // load (the machine is shared); each pass paired with the bare network just before.
+            // load; within a pass, frames and bare runs take turns (see `Interleaved`).
             for _ in 0..PASSES {
+                let (interleaved, pass) = control_pass(&mut rect, &image);
+                control.0.push(interleaved);
+                control.1.push(pass);
                 for (kind, dir, paths) in &files {
-                    for (input, det, bare) in
-                        [("rect 640x384", &mut rect, &mut bare_rect), ("square 640x640", &mut square, &mut bare_square)]
-                    {
+                    for (input, det, bare) in [
+                        ("rect 640x384", &mut rect, &mut bare_rect),
+                        ("square 640x640", &mut square, &mut bare_square),
+                        (SPINNING, &mut spin, &mut bare_spin),
+                    ] {
                         for (mode, ahead) in [("one thread", 0), ("pipelined", pepper_kit::cli::sequence::AHEAD)] {
-                            // The bare network just before and just after the pass: the load of
-                            // the minute, seen on both sides.
-                            let mut runs = bare_runs(det, &image, 8);
-                            let (s, n) = sequence_pass(det, paths, ahead);
-                            runs.extend(bare_runs(det, &image, 8));
-                            let ms = median(&runs);
-                            bare.extend(runs);
-                            let rate = paths.len() as f64 / s;
+                            let (timing, n) = sequence_pass(det, &image, paths, ahead);
+                            bare.extend(&timing.bare_ms);
                             let e = passes.entry((*kind, input, mode)).or_default();
-                            e.0.push(rate);
-                            e.1.push(ms);
-                            e.2.push(rate * ms / 1000.0);
-                            e.3 = n;
+                            e.1.push(timing.figures().2);
+                            e.0.pool(timing);
+                            e.2 = n;
                         }
                     }
                     if python.is_file() && ultra_error.is_none() {
@@ -304,26 +400,42 @@ fn main() {
                     }
                 }
             }
-            let fps: std::collections::BTreeMap<_, _> =
-                passes.iter().map(|(k, v)| (*k, (median(&v.0), median(&v.1), median(&v.2), v.3))).collect();
-            for (input, v) in [("rect 640x384", &bare_rect), ("square 640x640", &bare_square)] {
+            let fps: std::collections::BTreeMap<_, _> = passes
+                .iter()
+                .map(|(k, v)| {
+                    let (f, ms, ratio) = v.0.figures();
+                    (*k, (f, ms, ratio, v.2, median(&v.1), percentile(&v.1, 0.0)))
+                })
+                .collect();
+            for (input, v) in [("rect 640x384", &bare_rect), ("square 640x640", &bare_square), (SPINNING, &bare_spin)] {
                 let name = format!("network alone (bare session.run), {input}, CPU");
                 results.push(Timing { name, median_ms: median(v), p90_ms: percentile(v, 0.9), runs: v.len() });
             }
-            // ONNX Runtime's own default, spinning threads, for comparison (bare network only).
-            let spinning = pepper_kit::config::RuntimeSettings { spinning: true, ..settings.onnxruntime.clone() };
-            if let Ok(m) = PoseModel::load(&root.join("models/yolo11n-pose-dynamic.onnx"), &spinning, [640, 640]) {
-                let mut spin = Detector::new(m, params);
-                let v = bare_runs(&mut spin, &image, 24);
-                let name = "network alone (bare session.run), rect 640x384, CPU, spinning threads".to_string();
-                results.push(Timing { name, median_ms: median(&v), p90_ms: percentile(&v, 0.9), runs: v.len() });
-            }
-            for ((kind, input, mode), (f, ms, ratio, people)) in &fps {
+            for ((kind, input, mode), (f, ms, ratio, people, mid, low)) in &fps {
                 sequence_table.push(format!(
-                    "| {kind} | {input} | {mode} | {f:.2} | {ms:.1} | {:.2} | {ratio:.3} | {people} |",
+                    "| {kind} | {input} | {mode} | {f:.2} | {ms:.1} | {:.2} | {ratio:.3} | {mid:.3} | {low:.3} | {people} |",
                     1000.0 / ms
                 ));
             }
+            let spread = |v: &[f64]| {
+                format!("median {:.3}, lowest {:.3}, highest {:.3}", median(v), percentile(v, 0.0), percentile(v, 1.0))
+            };
+            let met: Vec<String> = fps
+                .iter()
+                .filter(|((_, input, mode), _)| *mode == "pipelined" && *input != SPINNING)
+                .map(|((kind, input, _), v)| {
+                    format!("{kind} {input} {:.3}{}", v.2, if v.2 >= 0.95 { "" } else { " (missed)" })
+                })
+                .collect();
+            sequence_notes.push(format!(
+                "\nGoal fps >= 0.95 x (1 / session.run), pipelined, all passes pooled: {}.",
+                met.join(", ")
+            ));
+            sequence_notes.push(format!(
+                "Control, the bare network itself as the frame (1.000 if the method were exact), {PASSES} passes: timed as above {}; as a whole pass (mean) against the median of bare runs before and after it {}.",
+                spread(&control.0),
+                spread(&control.1)
+            ));
 
             // Rect against square on the two sample photos.
             for name in ["bus.jpg", "zidane.jpg"] {
@@ -362,7 +474,7 @@ fn main() {
                 let ours = fps[&(*kind, "rect 640x384", "pipelined")].0;
                 let ours_square = fps[&(*kind, "square 640x640", "pipelined")].0;
                 sequence_table.push(format!(
-                    "| {kind} | Ultralytics {version} predict, square 640x640 | stream | {u:.2} | | | | {people} |"
+                    "| {kind} | Ultralytics {version} predict, square 640x640 | stream | {u:.2} | | | | | | {people} |"
                 ));
                 notes.push(format!(
                     "pepper-kit against Ultralytics predict, {kind}: x{:.2} (default, rect), x{:.2} (square, same model).",
@@ -421,12 +533,12 @@ fn main() {
     }
     if !sequence_table.is_empty() {
         println!(
-            "\nThe whole frame over {FRAMES} files of 1280x720 (decode file, preprocess, network, decode + NMS, lift/orient/track/FOV), median of {PASSES} passes:\n"
+            "\nThe whole frame over {FRAMES} files of 1280x720 (decode file, preprocess, network, decode + NMS, lift/orient/track/FOV); fps over stretches of {STRETCH} frames, session.run timed between them ({BARE_BETWEEN} runs each); fps, session.run and their product over all {PASSES} passes pooled, and the product's median and lowest pass:\n"
         );
         println!(
-            "| files | input | mode | fps | session.run (ms) | 1 / session.run | fps x session.run | people |\n|---|---|---|---|---|---|---|---|"
+            "| files | input | mode | fps | session.run (ms) | 1 / session.run | fps x session.run | median pass | lowest pass | people |\n|---|---|---|---|---|---|---|---|---|---|"
         );
-        for row in &sequence_table {
+        for row in sequence_table.iter().chain(&sequence_notes) {
             println!("{row}");
         }
         println!(

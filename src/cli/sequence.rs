@@ -54,18 +54,19 @@ pub fn prepare(pre: &mut Preprocessor, spare: &mpsc::Receiver<Prepared>, image: 
 pub fn detect_images<B>(
     detector: &mut Detector,
     paths: &[PathBuf],
-    each: impl FnMut(&Path, Result<(RgbImage, Vec<Person2D>)>) -> ControlFlow<B>,
+    mut each: impl FnMut(&Path, Result<(RgbImage, Vec<Person2D>)>) -> ControlFlow<B>,
 ) -> Option<B> {
-    detect_images_ahead(detector, paths, AHEAD, each)
+    detect_images_ahead(detector, paths, AHEAD, |_, path, detected| each(path, detected))
 }
 
 /// [`detect_images`] with the worker `ahead` frames ahead; 0 does everything on this thread,
-/// one frame after the other (the benchmark's baseline).
+/// one frame after the other (the benchmark's baseline). `each` also gets the detector, free
+/// between two frames (the benchmark times the bare network there).
 pub fn detect_images_ahead<B>(
     detector: &mut Detector,
     paths: &[PathBuf],
     ahead: usize,
-    mut each: impl FnMut(&Path, Result<(RgbImage, Vec<Person2D>)>) -> ControlFlow<B>,
+    mut each: impl FnMut(&mut Detector, &Path, Result<(RgbImage, Vec<Person2D>)>) -> ControlFlow<B>,
 ) -> Option<B> {
     let mut pre = detector.preprocessor();
     let (back, spare) = Spares::default().split();
@@ -85,7 +86,7 @@ pub fn detect_images_ahead<B>(
                 let _ = back.send(prepared); // the worker may have finished: then it is dropped
                 Ok((image, people?))
             });
-            each(path, result)
+            each(detector, path, result)
         },
     )
 }
