@@ -23,7 +23,7 @@ struct Robot {
     sshd: Sshd,
     known_hosts: PathBuf,
     _master: Master,
-    _camera: KillOnDrop,
+    _camera: Proc,
     work: tempfile::TempDir,
 }
 
@@ -54,7 +54,7 @@ impl Robot {
         let work = tempfile::tempdir().unwrap();
         let camera = play_sample_camera(&master, work.path());
         let known_hosts = s.trusted_known_hosts();
-        Robot { sshd: s, known_hosts, _master: master, _camera: KillOnDrop(Some(camera)), work }
+        Robot { sshd: s, known_hosts, _master: master, _camera: camera, work }
     }
 
     /// `pepper-kit --json deploy ARGS --host root@...` (stdin not a terminal).
@@ -100,18 +100,6 @@ impl Robot {
         let p = self.work.path().join(name);
         std::fs::write(&p, text).unwrap();
         p
-    }
-}
-
-/// Kills a process a failed test leaves running.
-struct KillOnDrop(Option<Proc>);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        if let Some(p) = self.0.as_mut() {
-            let _ = p.child.kill();
-            let _ = p.child.wait();
-        }
     }
 }
 
@@ -360,8 +348,8 @@ fn run_writes_the_status_file_every_second_and_a_last_time_on_exit() {
     let master = Master::start();
     let work = tempfile::tempdir().unwrap();
     let file = work.path().join("status.json");
-    let mut node = KillOnDrop(Some(master.pepper_kit_run(&["--status-file", file.to_str().unwrap()])));
-    let _camera = KillOnDrop(Some(play_sample_camera(&master, work.path())));
+    let node = master.pepper_kit_run(&["--status-file", file.to_str().unwrap()]);
+    let _camera = play_sample_camera(&master, work.path());
     let read = || -> Option<Value> { serde_json::from_slice(&std::fs::read(&file).ok()?).ok() };
     let t0 = Instant::now();
     let mut seen: Vec<Value> = Vec::new();
@@ -376,9 +364,8 @@ fn run_writes_the_status_file_every_second_and_a_last_time_on_exit() {
         }
         std::thread::sleep(Duration::from_millis(100));
     }
-    let running = node.0.as_ref().unwrap();
-    let last = seen.last().cloned().unwrap_or_else(|| panic!("no status file: {}", running.stderr()));
-    assert_eq!(last["pid"], running.child.id(), "{last}");
+    let last = seen.last().cloned().unwrap_or_else(|| panic!("no status file: {}", node.stderr()));
+    assert_eq!(last["pid"], node.child.id(), "{last}");
     let busy: Vec<&Value> = seen.iter().filter(|v| v["frames_processed"].as_u64() > Some(0)).collect();
     assert!(busy.len() >= 6, "{seen:?}");
     // About once a second: consecutive writes 0.5 to 2 s apart.
@@ -395,7 +382,6 @@ fn run_writes_the_status_file_every_second_and_a_last_time_on_exit() {
     // Each processed frame is one colour frame (drops count both streams' unpaired messages).
     assert!(last["frames_processed"].as_u64() <= last["frames_in"].as_u64(), "{last}");
     assert!(last["drops"].is_u64() && last["people"].is_u64(), "{last}");
-    let node = node.0.take().unwrap();
     node.sigterm();
     let fin = node.finish(Duration::from_secs(15));
     assert!(fin.exited && fin.status.success(), "{}", fin.stderr);

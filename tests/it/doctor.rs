@@ -18,17 +18,8 @@ use super::provision::provision;
 use super::rosenv::{self, Master, Proc};
 use super::sshd::{JetPack, OC_EVENTS_DIR, Sshd, set_camera_speed, set_oc_events};
 
-/// The publishers of a test, stopped when it ends.
-struct Publishers(Vec<Proc>);
-
-impl Drop for Publishers {
-    fn drop(&mut self) {
-        for p in &mut self.0 {
-            let _ = p.child.kill();
-            let _ = p.child.wait();
-        }
-    }
-}
+/// The publishers of a test, stopped when it ends (a dropped `Proc` kills its process group).
+type Publishers = Vec<Proc>;
 
 /// `rostopic pub -r HZ TOPIC TYPE '{}'` for naoqi_driver's joint states (15 Hz) and
 /// realsense2_camera's colour and aligned depth (30 Hz).
@@ -43,7 +34,7 @@ fn publish(master: &Master) -> Publishers {
         master.env(&mut cmd).args(["pub", "-r", hz, topic, kind, "{}"]);
         v.push(Proc::spawn(cmd, master.home.path(), "rostopic-pub"));
     }
-    Publishers(v)
+    v
 }
 
 pub fn now() -> f64 {
@@ -323,7 +314,7 @@ fn a_provisioned_kit_passes_and_each_fault_is_named_by_its_check(jp: JetPack) {
     drop(_pubs);
     let mut cmd = Command::new("/usr/bin/rostopic");
     master.env(&mut cmd).args(["pub", "-r", "15", "/joint_states", "sensor_msgs/JointState", "{}"]);
-    let _joint_only = Publishers(vec![Proc::spawn(cmd, master.home.path(), "rostopic-pub")]);
+    let _joint_only = Proc::spawn(cmd, master.home.path(), "rostopic-pub");
     let c = only_fails(&doctor(&s, &master, &kh), "camera-topics", "realsense-camera.service");
     assert!(c["why"].as_str().unwrap().contains("nothing on /camera/color/image_raw"), "{c}");
     // No deployed binary: this machine listens instead, and says so.

@@ -135,7 +135,9 @@ impl Drop for Master {
 }
 
 /// A process whose stdout and stderr go to files (a pipe nobody reads fills up and stalls
-/// the process).
+/// the process). It leads its own process group, killed whole when the `Proc` is dropped:
+/// `rosbag play` runs its player as a child, which outlives a killed wrapper, and a test that
+/// fails half-way must not leave publishers running into the next tests.
 pub struct Proc {
     pub child: Child,
     out: PathBuf,
@@ -157,7 +159,7 @@ impl Proc {
         let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let out = dir.join(format!("{name}.{n}.out"));
         let err = dir.join(format!("{name}.{n}.err"));
-        let child = cmd
+        let child = std::os::unix::process::CommandExt::process_group(&mut cmd, 0)
             .stdin(Stdio::null())
             .stdout(std::fs::File::create(&out).unwrap())
             .stderr(std::fs::File::create(&err).unwrap())
@@ -227,6 +229,16 @@ impl Proc {
         unsafe {
             libc::kill(self.child.id() as i32, libc::SIGTERM);
         }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        // SAFETY: kill(2) on the process group our child leads (its pid); ESRCH when empty.
+        unsafe {
+            libc::kill(-(self.child.id() as i32), libc::SIGKILL);
+        }
+        let _ = self.child.wait();
     }
 }
 

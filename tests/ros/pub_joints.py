@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Publishes naoqi_driver-like /joint_states with rospy: HeadYaw = A sin(2 pi t / P) at the
 message's own stamp t (rospy.Time.now(), seconds since the epoch), HeadPitch 0, among other
-joints, at --rate Hz; first --bad messages without the head's joints (as a second publisher of
+joints, at --rate Hz, once a subscriber is connected; first --bad messages without the head's joints (as a second publisher of
 wheel joints would send).
 
   pub_joints.py [--rate 15] [--duration S] [--amplitude-deg 30] [--period-s 6] [--bad N]
@@ -26,7 +26,12 @@ def main():
     a = ap.parse_args()
     rospy.init_node("fake_naoqi_driver", anonymous=True, disable_signals=True)
     pub = rospy.Publisher("/joint_states", JointState, queue_size=20)
-    time.sleep(0.5)
+    # The --bad messages count only if the node hears them: wait for its subscription (a
+    # message published before it connects is lost, as in any ROS graph).
+    wait_until = time.time() + 30
+    while pub.get_num_connections() == 0 and time.time() < wait_until:
+        time.sleep(0.05)
+    time.sleep(0.2)
     end = time.time() + a.duration
     sent = 0
     while time.time() < end and not rospy.is_shutdown():
