@@ -198,6 +198,19 @@ impl Interleaved {
     }
 }
 
+/// One configuration's figures over all its passes.
+struct Configuration {
+    fps: f64,
+    /// Mean bare session.run between the stretches.
+    bare_ms: f64,
+    /// `fps x session.run`, pooled.
+    ratio: f64,
+    people: usize,
+    /// The ratio's median and lowest pass.
+    median_pass: f64,
+    lowest_pass: f64,
+}
+
 /// One bare session.run on the detector's own tensor (ms).
 fn time_one(det: &mut Detector) -> f64 {
     let t = Instant::now();
@@ -403,18 +416,25 @@ fn main() {
             let fps: std::collections::BTreeMap<_, _> = passes
                 .iter()
                 .map(|(k, v)| {
-                    let (f, ms, ratio) = v.0.figures();
-                    (*k, (f, ms, ratio, v.2, median(&v.1), percentile(&v.1, 0.0)))
+                    let (fps, bare_ms, ratio) = v.0.figures();
+                    let (median_pass, lowest_pass) = (median(&v.1), percentile(&v.1, 0.0));
+                    (*k, Configuration { fps, bare_ms, ratio, people: v.2, median_pass, lowest_pass })
                 })
                 .collect();
             for (input, v) in [("rect 640x384", &bare_rect), ("square 640x640", &bare_square), (SPINNING, &bare_spin)] {
                 let name = format!("network alone (bare session.run), {input}, CPU");
                 results.push(Timing { name, median_ms: median(v), p90_ms: percentile(v, 0.9), runs: v.len() });
             }
-            for ((kind, input, mode), (f, ms, ratio, people, mid, low)) in &fps {
+            for ((kind, input, mode), c) in &fps {
                 sequence_table.push(format!(
-                    "| {kind} | {input} | {mode} | {f:.2} | {ms:.1} | {:.2} | {ratio:.3} | {mid:.3} | {low:.3} | {people} |",
-                    1000.0 / ms
+                    "| {kind} | {input} | {mode} | {:.2} | {:.1} | {:.2} | {:.3} | {:.3} | {:.3} | {} |",
+                    c.fps,
+                    c.bare_ms,
+                    1000.0 / c.bare_ms,
+                    c.ratio,
+                    c.median_pass,
+                    c.lowest_pass,
+                    c.people
                 ));
             }
             let spread = |v: &[f64]| {
@@ -423,8 +443,8 @@ fn main() {
             let met: Vec<String> = fps
                 .iter()
                 .filter(|((_, input, mode), _)| *mode == "pipelined" && *input != SPINNING)
-                .map(|((kind, input, _), v)| {
-                    format!("{kind} {input} {:.3}{}", v.2, if v.2 >= 0.95 { "" } else { " (missed)" })
+                .map(|((kind, input, _), c)| {
+                    format!("{kind} {input} {:.3}{}", c.ratio, if c.ratio >= 0.95 { "" } else { " (missed)" })
                 })
                 .collect();
             sequence_notes.push(format!(
@@ -462,8 +482,8 @@ fn main() {
                 ));
             }
             let gain = |kind: &str| {
-                let r = fps[&(kind, "rect 640x384", "pipelined")].0;
-                let s = fps[&(kind, "square 640x640", "pipelined")].0;
+                let r = fps[&(kind, "rect 640x384", "pipelined")].fps;
+                let s = fps[&(kind, "square 640x640", "pipelined")].fps;
                 format!("{kind}: rect {r:.2} fps, square {s:.2} fps, x{:.2}", r / s)
             };
             notes.push(format!("\nSpeed gain of rect over square (pipelined): {}; {}.", gain("JPEG"), gain("PNG")));
@@ -471,8 +491,8 @@ fn main() {
             // Ultralytics' own predict on the static model, same sequences, same rounds.
             for (kind, (u, people, version)) in &ultra {
                 let u = median(u);
-                let ours = fps[&(*kind, "rect 640x384", "pipelined")].0;
-                let ours_square = fps[&(*kind, "square 640x640", "pipelined")].0;
+                let ours = fps[&(*kind, "rect 640x384", "pipelined")].fps;
+                let ours_square = fps[&(*kind, "square 640x640", "pipelined")].fps;
                 sequence_table.push(format!(
                     "| {kind} | Ultralytics {version} predict, square 640x640 | stream | {u:.2} | | | | | | {people} |"
                 ));

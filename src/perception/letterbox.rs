@@ -92,46 +92,60 @@ impl Letterbox {
     }
 
     /// Fills `tensor` (3 x dst_h x dst_w, CHW, RGB, 0..1) from a packed RGB8 image.
-    /// `scratch` is reused between calls (the resized image, the resize's taps and rows).
+    /// `scratch` is reused between calls (the resize's taps and rows). The resize hands over
+    /// one row at a time, written straight into the three planes: no resized image in between.
     pub fn apply(&self, rgb: &[u8], tensor: &mut [f32], scratch: &mut Scratch) {
         let (sw, sh) = (self.src_w as usize, self.src_h as usize);
         let (dw, dh) = (self.dst_w as usize, self.dst_h as usize);
         let (rw, rh) = (self.resized_w as usize, self.resized_h as usize);
         assert_eq!(rgb.len(), sw * sh * 3, "image buffer does not match the letterbox size");
         assert_eq!(tensor.len(), 3 * dw * dh, "tensor does not match the model input size");
-        let resized: &[u8] = if (rw, rh) == (sw, sh) {
-            rgb
-        } else {
-            scratch.resized.resize(rw * rh * 3, 0);
-            scratch.resizer.resize(rgb, sw, sh, &mut scratch.resized, rw, rh);
-            &scratch.resized
-        };
-        let pad = PAD_VALUE as f32 / 255.0;
+        let pad = UNIT[PAD_VALUE as usize];
         let plane = dw * dh;
         let (left, top) = (self.pad_left as usize, self.pad_top as usize);
-        for c in 0..3 {
-            let out = &mut tensor[c * plane..(c + 1) * plane];
-            for y in 0..dh {
-                let row = &mut out[y * dw..(y + 1) * dw];
-                if y < top || y >= top + rh {
-                    row.fill(pad);
-                    continue;
-                }
-                row[..left].fill(pad);
-                row[left + rw..].fill(pad);
-                let src = &resized[(y - top) * rw * 3..(y - top + 1) * rw * 3];
-                for (x, v) in row[left..left + rw].iter_mut().enumerate() {
-                    *v = src[x * 3 + c] as f32 / 255.0;
-                }
+        let (red, rest) = tensor.split_at_mut(plane);
+        let (green, blue) = rest.split_at_mut(plane);
+        for y in (0..top).chain(top + rh..dh) {
+            for p in [&mut *red, &mut *green, &mut *blue] {
+                p[y * dw..(y + 1) * dw].fill(pad);
             }
+        }
+        let mut put = |y: usize, pixels: &[u8]| {
+            let at = (top + y) * dw;
+            for p in [&mut *red, &mut *green, &mut *blue] {
+                p[at..at + left].fill(pad);
+                p[at + left + rw..at + dw].fill(pad);
+            }
+            let span = at + left..at + left + rw;
+            let planes = red[span.clone()].iter_mut().zip(&mut green[span.clone()]).zip(&mut blue[span]);
+            for (px, ((r, g), b)) in pixels.chunks_exact(3).zip(planes) {
+                (*r, *g, *b) = (UNIT[px[0] as usize], UNIT[px[1] as usize], UNIT[px[2] as usize]);
+            }
+        };
+        if (rw, rh) == (sw, sh) {
+            for (y, pixels) in rgb.chunks_exact(sw * 3).enumerate() {
+                put(y, pixels);
+            }
+        } else {
+            scratch.resizer.resize_rows(rgb, sw, sh, rw, rh, put);
         }
     }
 }
 
+/// `v / 255` for every 8-bit value, as Ultralytics' `im / 255` gives it in float32.
+const UNIT: [f32; 256] = {
+    let mut table = [0.0; 256];
+    let mut v = 0;
+    while v < 256 {
+        table[v] = v as f32 / 255.0;
+        v += 1;
+    }
+    table
+};
+
 /// Buffers of [`Letterbox::apply`] kept between frames: no allocation once the sizes repeat.
 #[derive(Clone, Debug, Default)]
 pub struct Scratch {
-    resized: Vec<u8>,
     resizer: Resizer,
 }
 
@@ -182,22 +196,45 @@ pub struct Resizer {
     yt: Vec<Tap>,
     /// The horizontal pass of two source rows, with the row each holds.
     rows: [(usize, Vec<i32>); 2],
+    /// The output row being handed over.
+    line: Vec<u8>,
+    /// A 2x reduction's two source rows, summed.
+    sums: Vec<u16>,
 }
 
 impl Resizer {
     /// Resizes `src` (`sw` x `sh`) into `dst` (`dw` x `dh`), as [`resize_linear_rgb8`].
     pub fn resize(&mut self, src: &[u8], sw: usize, sh: usize, dst: &mut [u8], dw: usize, dh: usize) {
-        assert_eq!(src.len(), sw * sh * 3);
         assert_eq!(dst.len(), dw * dh * 3);
+        self.resize_rows(src, sw, sh, dw, dh, |y, row| dst[y * dw * 3..(y + 1) * dw * 3].copy_from_slice(row));
+    }
+
+    /// Resizes `src` (`sw` x `sh`) to `dw` x `dh` as [`Resizer::resize`], handing each output
+    /// row (packed RGB8) to `row` with its index, in order, instead of storing the image.
+    pub fn resize_rows(
+        &mut self,
+        src: &[u8],
+        sw: usize,
+        sh: usize,
+        dw: usize,
+        dh: usize,
+        mut row: impl FnMut(usize, &[u8]),
+    ) {
+        assert_eq!(src.len(), sw * sh * 3);
+        self.line.resize(dw * 3, 0);
         if sw == dw * 2 && sh == dh * 2 {
-            return halve_area_rgb8(src, sw, dst, dw, dh);
+            for y in 0..dh {
+                halve_area_row(&src[2 * y * sw * 3..(2 * y + 2) * sw * 3], sw, &mut self.sums, &mut self.line);
+                row(y, &self.line);
+            }
+            return;
         }
         if self.sizes != (sw, sh, dw, dh) || self.xt.is_empty() {
             self.sizes = (sw, sh, dw, dh);
             self.xt = linear_taps(sw, dw);
             self.yt = linear_taps(sh, dh);
         }
-        let (xt, yt, rows) = (&self.xt, &self.yt, &mut self.rows);
+        let Resizer { xt, yt, rows, line, .. } = self;
         for row in rows.iter_mut() {
             row.0 = usize::MAX;
             row.1.resize(dw * 3, 0);
@@ -228,27 +265,26 @@ impl Resizer {
                 hpass(y1, &mut rows[1].1);
             }
             let (b0, b1) = (t.w0, t.w1);
-            let out = &mut dst[y * dw * 3..(y + 1) * dw * 3];
-            for (i, o) in out.iter_mut().enumerate() {
+            for (i, o) in line.iter_mut().enumerate() {
                 // OpenCV's vector path: ((s0 >> 4) * b0 >> 16) + ((s1 >> 4) * b1 >> 16), then (+2) >> 2.
                 let v = (((rows[0].1[i] >> 4) * b0) >> 16) + (((rows[1].1[i] >> 4) * b1) >> 16);
                 *o = ((v + 2) >> 2).clamp(0, 255) as u8;
             }
+            row(y, line);
         }
     }
 }
 
-/// Exact 2x reduction by averaging 2x2 blocks with rounding (OpenCV's INTER_AREA fast path).
-fn halve_area_rgb8(src: &[u8], sw: usize, dst: &mut [u8], dw: usize, dh: usize) {
-    for y in 0..dh {
-        let r0 = &src[2 * y * sw * 3..(2 * y + 1) * sw * 3];
-        let r1 = &src[(2 * y + 1) * sw * 3..(2 * y + 2) * sw * 3];
-        for x in 0..dw {
-            for c in 0..3 {
-                let (a, b) = (r0[6 * x + c] as u32, r0[6 * x + 3 + c] as u32);
-                let (d, e) = (r1[6 * x + c] as u32, r1[6 * x + 3 + c] as u32);
-                dst[(y * dw + x) * 3 + c] = ((a + b + d + e + 2) >> 2) as u8;
-            }
+/// One output row of an exact 2x reduction (OpenCV's INTER_AREA fast path): each pixel the
+/// rounded mean of a 2x2 block of `rows`, two source rows `sw` pixels wide. The two rows are
+/// summed first (`sums`, kept between calls), which vectorises, then pairs of pixels.
+fn halve_area_row(rows: &[u8], sw: usize, sums: &mut Vec<u16>, out: &mut [u8]) {
+    let (r0, r1) = rows.split_at(sw * 3);
+    sums.clear();
+    sums.extend(r0.iter().zip(r1).map(|(&a, &b)| a as u16 + b as u16));
+    for (o, s) in out.chunks_exact_mut(3).zip(sums.chunks_exact(6)) {
+        for c in 0..3 {
+            o[c] = ((s[c] + s[c + 3] + 2) >> 2) as u8;
         }
     }
 }
@@ -345,6 +381,39 @@ mod tests {
         resize_linear_rgb8(&src, 2, 2, &mut dst, 1, 1);
         // (10 + 11 + 12 + 13 + 2) / 4 = 12
         assert_eq!(dst, vec![12, 0, 255]);
+    }
+
+    #[test]
+    fn the_row_by_row_tensor_is_the_resized_image_in_planes() {
+        // Truth the long way: the whole resized image first, then each value by the CHW
+        // definition, divided by 255 at run time. Halving, linear up and down, identity, and
+        // left/right padding; one Scratch reused across all of them.
+        let mut scratch = Scratch::default();
+        for (sw, sh, dw, dh) in
+            [(64, 36, 32, 32), (40, 30, 32, 32), (33, 17, 64, 64), (20, 50, 32, 64), (16, 16, 16, 16)]
+        {
+            let src: Vec<u8> = (0..sw * sh * 3).map(|i| (i * 31 % 253) as u8).collect();
+            let lb = Letterbox::new(sw as u32, sh as u32, dw, dh);
+            let (rw, rh) = (lb.resized_w as usize, lb.resized_h as usize);
+            let mut resized = vec![0u8; rw * rh * 3];
+            resize_linear_rgb8(&src, sw, sh, &mut resized, rw, rh);
+            let mut tensor = vec![f32::NAN; lb.tensor_len()];
+            lb.apply(&src, &mut tensor, &mut scratch);
+            let (dw, dh, left, top) = (dw as usize, dh as usize, lb.pad_left as usize, lb.pad_top as usize);
+            for c in 0..3 {
+                for y in 0..dh {
+                    for x in 0..dw {
+                        let inside = (left..left + rw).contains(&x) && (top..top + rh).contains(&y);
+                        let v = if inside { resized[((y - top) * rw + x - left) * 3 + c] } else { PAD_VALUE };
+                        assert_eq!(
+                            tensor[(c * dh + y) * dw + x],
+                            v as f32 / 255.0,
+                            "{sw}x{sh} -> {dw}x{dh} c{c} ({x}, {y})"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]
