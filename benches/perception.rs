@@ -198,6 +198,29 @@ impl Interleaved {
     }
 }
 
+/// One configuration's passes: pooled, and each pass's `fps x session.run`.
+#[derive(Default)]
+struct Passes {
+    pooled: Interleaved,
+    ratios: Vec<f64>,
+    people: usize,
+}
+
+impl Passes {
+    /// Adds a pass that found `people`.
+    fn add(&mut self, pass: Interleaved, people: usize) {
+        self.ratios.push(pass.figures().2);
+        self.pooled.pool(pass);
+        self.people = people;
+    }
+
+    fn figures(&self) -> Configuration {
+        let (fps, bare_ms, ratio) = self.pooled.figures();
+        let (median_pass, lowest_pass) = (median(&self.ratios), percentile(&self.ratios, 0.0));
+        Configuration { fps, bare_ms, ratio, people: self.people, median_pass, lowest_pass }
+    }
+}
+
 /// One configuration's figures over all its passes.
 struct Configuration {
     fps: f64,
@@ -369,8 +392,6 @@ fn main() {
             let spinning = pepper_kit::config::RuntimeSettings { spinning: true, ..settings.onnxruntime.clone() };
             let spin_model = PoseModel::load(&root.join("models/yolo11n-pose-dynamic.onnx"), &spinning, [640, 640]);
             let mut spin = Detector::new(spin_model.expect("the dynamic model loaded above"), params);
-            // Per configuration: all its passes pooled, each pass's fps x session.run, people.
-            type Passes = (Interleaved, Vec<f64>, usize);
             let mut passes: std::collections::BTreeMap<(&str, &str, &str), Passes> = Default::default();
             let mut ultra: std::collections::BTreeMap<&str, (Vec<f64>, u64, String)> = Default::default();
             let mut ultra_error = None;
@@ -395,10 +416,7 @@ fn main() {
                         for (mode, ahead) in [("one thread", 0), ("pipelined", pepper_kit::cli::sequence::AHEAD)] {
                             let (timing, n) = sequence_pass(det, &image, paths, ahead);
                             bare.extend(&timing.bare_ms);
-                            let e = passes.entry((*kind, input, mode)).or_default();
-                            e.1.push(timing.figures().2);
-                            e.0.pool(timing);
-                            e.2 = n;
+                            passes.entry((*kind, input, mode)).or_default().add(timing, n);
                         }
                     }
                     if python.is_file() && ultra_error.is_none() {
@@ -413,14 +431,7 @@ fn main() {
                     }
                 }
             }
-            let fps: std::collections::BTreeMap<_, _> = passes
-                .iter()
-                .map(|(k, v)| {
-                    let (fps, bare_ms, ratio) = v.0.figures();
-                    let (median_pass, lowest_pass) = (median(&v.1), percentile(&v.1, 0.0));
-                    (*k, Configuration { fps, bare_ms, ratio, people: v.2, median_pass, lowest_pass })
-                })
-                .collect();
+            let fps: std::collections::BTreeMap<_, _> = passes.iter().map(|(k, v)| (*k, v.figures())).collect();
             for (input, v) in [("rect 640x384", &bare_rect), ("square 640x640", &bare_square), (SPINNING, &bare_spin)] {
                 let name = format!("network alone (bare session.run), {input}, CPU");
                 results.push(Timing { name, median_ms: median(v), p90_ms: percentile(v, 0.9), runs: v.len() });

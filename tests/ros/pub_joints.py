@@ -1,8 +1,8 @@
 #!/usr/bin/python3
 """Publishes naoqi_driver-like /joint_states with rospy: HeadYaw = A sin(2 pi t / P) at the
 message's own stamp t (rospy.Time.now(), seconds since the epoch), HeadPitch 0, among other
-joints, at --rate Hz, once a subscriber is connected; first --bad messages without the head's joints (as a second publisher of
-wheel joints would send).
+joints, at --rate Hz once a subscriber is connected; first --bad messages without the head's
+joints (as a second publisher of wheel joints would send).
 
   pub_joints.py [--rate 15] [--duration S] [--amplitude-deg 30] [--period-s 6] [--bad N]
 """
