@@ -9,9 +9,11 @@ use crate::synthetic::SensorNoise;
 use crate::synthetic::eval::{HEADER, Scores, row, run_scene};
 use crate::synthetic::scenes::SCENES;
 
-/// Seeds the settings were tuned on, and held-out seeds the bounds are asserted on.
+/// Seeds the settings were tuned on, and held-out seeds the bounds are asserted on (the
+/// table's), and two more held-out pairs the same bounds over all scenes must hold on.
 pub const TUNING_SEEDS: [u64; 2] = [7, 8];
 pub const HELD_OUT_SEEDS: [u64; 2] = [101, 102];
+pub const MORE_HELD_OUT_SEEDS: [[u64; 2]; 2] = [[103, 104], [105, 106]];
 
 /// Every scene's scores over `seeds` (each scene merged over the seeds).
 fn scores_over(seeds: &[u64]) -> Vec<Scores> {
@@ -51,18 +53,40 @@ fn accuracy_on_held_out_seeds_meets_the_bar() {
     let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("synthetic-accuracy.md");
     std::fs::write(&out, &table).unwrap();
     println!("{table}");
-    assert!(all.coverage() >= 0.95, "coverage {:.3}", all.coverage());
-    assert!(all.torso.median() <= 4.0, "torso median {}", all.torso.median());
-    assert!(all.torso.p90() <= 15.0, "torso p90 {}", all.torso.p90());
-    assert!(all.torso_profile.median() <= 12.0, "profile median {}", all.torso_profile.median());
-    assert!(all.gaze.median() <= 10.0, "gaze median {}", all.gaze.median());
-    assert!(all.gaze.p90() <= 30.0, "gaze p90 {}", all.gaze.p90());
-    assert!(all.fov_accuracy() >= 0.97, "field-of-view accuracy {:.3}", all.fov_accuracy());
-    assert!(all.position_m.median() <= 0.08, "position median {}", all.position_m.median());
-    for (scene, s) in SCENES.iter().zip(held_out()) {
+    assert_meets_the_bar(held_out(), &all, &HELD_OUT_SEEDS);
+}
+
+/// The bar over all scenes, and per scene and run at most one ID switch and coverage
+/// of at least 85 %.
+fn assert_meets_the_bar(scenes: &[Scores], all: &Scores, seeds: &[u64]) {
+    assert!(all.coverage() >= 0.95, "seeds {seeds:?}: coverage {:.3}", all.coverage());
+    assert!(all.torso.median() <= 4.0, "seeds {seeds:?}: torso median {}", all.torso.median());
+    assert!(all.torso.p90() <= 15.0, "seeds {seeds:?}: torso p90 {}", all.torso.p90());
+    assert!(all.torso_profile.median() <= 12.0, "seeds {seeds:?}: profile median {}", all.torso_profile.median());
+    assert!(all.gaze.median() <= 10.0, "seeds {seeds:?}: gaze median {}", all.gaze.median());
+    assert!(all.gaze.p90() <= 30.0, "seeds {seeds:?}: gaze p90 {}", all.gaze.p90());
+    assert!(all.fov_accuracy() >= 0.97, "seeds {seeds:?}: field-of-view accuracy {:.4}", all.fov_accuracy());
+    assert!(all.position_m.median() <= 0.08, "seeds {seeds:?}: position median {}", all.position_m.median());
+    for (scene, s) in SCENES.iter().zip(scenes) {
         // Per scene and per seed: at most one ID switch.
-        assert!(s.worst_scene_switches <= 1, "{}: {} ID switches in one run", scene.name, s.worst_scene_switches);
-        assert!(s.coverage() >= 0.85, "{}: coverage {:.3}", scene.name, s.coverage());
+        let name = scene.name;
+        assert!(
+            s.worst_scene_switches <= 1,
+            "seeds {seeds:?}: {name}: {} ID switches in one run",
+            s.worst_scene_switches
+        );
+        assert!(s.coverage() >= 0.85, "seeds {seeds:?}: {name}: coverage {:.3}", s.coverage());
+    }
+}
+
+/// The bar is not a property of one lucky pair of seeds: it holds on two more.
+#[test]
+fn the_bar_holds_on_more_held_out_seeds() {
+    for seeds in MORE_HELD_OUT_SEEDS {
+        let scenes = scores_over(&seeds);
+        let (table, all) = table(&scenes);
+        println!("seeds {seeds:?}\n{table}");
+        assert_meets_the_bar(&scenes, &all, &seeds);
     }
 }
 
