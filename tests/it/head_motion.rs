@@ -570,9 +570,10 @@ fn run_places_people_in_base_link_from_joint_states() {
         .finish(Duration::from_secs(120));
     assert!(publisher.exited && publisher.status.success(), "pub_frames.py: {}", publisher.stderr);
     std::thread::sleep(Duration::from_millis(1500));
-    // The latched calibration, as any ROS user would look at it.
-    let mut cmd = std::process::Command::new("/usr/bin/rostopic");
-    master.env(&mut cmd).args(["echo", "-n1", "/tf_static"]);
+    // The latched calibration, as any ROS user would look at it (within 30 s: `rostopic echo`
+    // waits for ever when nobody publishes, as when the node has died).
+    let mut cmd = std::process::Command::new("/usr/bin/timeout");
+    master.env(&mut cmd).args(["30", "/usr/bin/rostopic", "echo", "-n1", "/tf_static"]);
     let tf = cmd.output().unwrap();
     let tf_text = String::from_utf8_lossy(&tf.stdout).to_string();
     let echo = echo.finish(Duration::ZERO);
@@ -582,7 +583,13 @@ fn run_places_people_in_base_link_from_joint_states() {
     assert!(node.exited, "pepper-kit run did not stop on SIGTERM");
 
     // /tf_static: Head -> camera_link at the calibration.
-    assert!(tf.status.success(), "rostopic echo /tf_static: {}", String::from_utf8_lossy(&tf.stderr));
+    assert!(
+        tf.status.success(),
+        "rostopic echo /tf_static ({}): {}; node stderr:\n{}",
+        tf.status,
+        String::from_utf8_lossy(&tf.stderr),
+        node.stderr
+    );
     let field = |name: &str| -> Vec<f64> {
         let i = tf_text.find(&format!("{name}:")).unwrap_or_else(|| panic!("no {name} in {tf_text}"));
         tf_text[i..]

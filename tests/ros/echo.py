@@ -3,7 +3,11 @@
 {"topic": ..., "type": ..., "msg": {...}}. The classes come from the generated Python
 messages on PYTHONPATH, so the connection itself checks the publisher's MD5 sum.
 
-  echo.py --duration S TOPIC:pkg/Type [TOPIC:pkg/Type ...]
+  echo.py --duration S [--connect-timeout S] TOPIC:pkg/Type [TOPIC:pkg/Type ...]
+
+"ready" is printed once every topic has a connected publisher (or after --connect-timeout):
+rospy connects asynchronously, and on a loaded machine the first seconds of messages would
+otherwise be lost before the connections exist.
 """
 import argparse
 import importlib
@@ -30,6 +34,7 @@ def to_plain(v):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--connect-timeout", type=float, default=20.0)
     ap.add_argument("topics", nargs="+")
     a = ap.parse_args()
     rospy.init_node("echo", anonymous=True, disable_signals=True)
@@ -44,7 +49,11 @@ def main():
                               "received": time.time()}), flush=True)
 
         subs.append(rospy.Subscriber(topic, cls, cb, queue_size=100))
-    print(json.dumps({"ready": True}), flush=True)
+    deadline = time.time() + a.connect_timeout
+    while time.time() < deadline and not all(s.get_num_connections() > 0 for s in subs):
+        time.sleep(0.05)
+    connected = {s.name: s.get_num_connections() for s in subs}
+    print(json.dumps({"ready": True, "connected": connected}), flush=True)
     time.sleep(a.duration)
 
 
