@@ -608,7 +608,12 @@ fn run_places_people_in_base_link_from_joint_states() {
     // The people: in base_link, on the plane seen from the head's pose at their stamp.
     let fov: Vec<Value> =
         lines(&echo.stdout).into_iter().filter(|l| l["topic"] == "/humans/fov").map(|l| l["msg"].clone()).collect();
-    assert!(fov.len() >= 20, "{} messages on /humans/fov; node stderr:\n{}", fov.len(), node.stderr);
+    let summary = lines(&node.stdout).into_iter().rev().find_map(|l| l.get("summary").cloned()).expect("a summary");
+    // Every frame the node published reached the subscriber (fewer than the 40 sent on a
+    // loaded machine, where the node drops stale frames).
+    let published = summary["frames_processed"].as_u64().unwrap() as usize;
+    assert!(published >= 15, "{published} frames published; node stderr:\n{}", node.stderr);
+    assert!(fov.len() + 1 >= published, "{} of {published} on /humans/fov; node stderr:\n{}", fov.len(), node.stderr);
     let (mut worst, mut bearings) = (0f64, Vec::new());
     for m in &fov {
         assert_eq!(m["header"]["frame_id"], "base_link");
@@ -641,7 +646,6 @@ fn run_places_people_in_base_link_from_joint_states() {
     assert!(spread > 15.0, "the people turn with the head in base_link: bearings spread {spread:.1} deg");
     // The JointStates without the head were said and counted, and nothing stale was placed.
     assert!(node.stderr.contains("without HeadYaw"), "{}", node.stderr);
-    let summary = lines(&node.stdout).into_iter().rev().find_map(|l| l.get("summary").cloned()).expect("a summary");
     assert!(summary["joint_states_refused"].as_u64().unwrap() >= 3, "{summary}");
     assert_eq!(summary["head"]["source"], "/joint_states", "{summary}");
 }

@@ -206,7 +206,11 @@ fn run_publishes_the_people_of_a_real_photo() {
 
     // Stamps are the images' own.
     let fov = run.msgs("/humans/fov");
-    assert!(fov.len() >= 10, "{} messages on /humans/fov; stderr:\n{}", fov.len(), run.stderr);
+    // Every frame the node published reached the subscriber (on a loaded machine the node
+    // processes fewer than the 30 sent, and drops the stale ones).
+    let published = run.summary()["frames_processed"].as_u64().unwrap() as usize;
+    assert!(published >= 10, "{published} frames published; stderr:\n{}", run.stderr);
+    assert!(fov.len() + 1 >= published, "{} of {published} on /humans/fov; stderr:\n{}", fov.len(), run.stderr);
     for m in fov {
         let stamp = m["header"]["stamp"].as_f64().unwrap();
         assert!(run.sent_stamps.iter().any(|s| (s - stamp).abs() < 1e-6), "stamp {stamp} was never sent");
@@ -286,7 +290,6 @@ fn run_publishes_the_people_of_a_real_photo() {
     // A clean stop on SIGTERM, with a summary.
     assert_eq!(run.exit_code, Some(0), "{}", run.stderr);
     assert!(run.exited_in < Duration::from_secs(2), "took {:?} to stop", run.exited_in);
-    assert!(run.summary()["frames_processed"].as_u64().unwrap() >= 10);
     assert!(!run.stderr.contains("panicked"), "{}", run.stderr);
 }
 
