@@ -184,9 +184,12 @@ fn init_logging(verbose: u8) {
         _ => "trace",
     };
     let filter = tracing_subscriber::EnvFilter::try_from_env("PEPPER_KIT_LOG").unwrap_or_else(|_| {
+        // roslibrust speaks through `log`: its warnings (a subscriber refused for a wrong MD5
+        // sum, a lost connection) are shown, and with -vv which subscriber lags and loses messages.
         tracing_subscriber::EnvFilter::new(format!(
-            "pepper_kit={default},ort={}",
-            if verbose > 2 { "debug" } else { "error" }
+            "pepper_kit={default},ort={},roslibrust_ros1={}",
+            if verbose > 2 { "debug" } else { "error" },
+            if verbose > 1 { "debug" } else { "warn" }
         ))
     });
     let _ = tracing_subscriber::fmt()

@@ -562,8 +562,8 @@ fn run_places_people_in_base_link_from_joint_states() {
     let yaw_at = |t: f64| amplitude * (2.0 * PI * t / period).sin();
     let node = master.pepper_kit_run(&["--extrinsics", ext.to_str().unwrap()]);
     let joints = master.python("pub_joints.py", &["--duration", "25", "--period-s", "20", "--bad", "3"]);
-    let mut echo =
-        master.python("echo.py", &["--duration", "40", "/humans/fov:people_det_msgs/HumanDetectionFovArray"]);
+    let mut echo = master
+        .python("echo.py", &["--duration", "60", "--idle", "5", "/humans/fov:people_det_msgs/HumanDetectionFovArray"]);
     echo.wait_for("ready", Duration::from_secs(30));
     let publisher = master
         .python("pub_frames.py", &[scene.path().to_str().unwrap(), "--rate", "5", "--count", "40"])
@@ -576,7 +576,8 @@ fn run_places_people_in_base_link_from_joint_states() {
     master.env(&mut cmd).args(["30", "/usr/bin/rostopic", "echo", "-n1", "/tf_static"]);
     let tf = cmd.output().unwrap();
     let tf_text = String::from_utf8_lossy(&tf.stdout).to_string();
-    let echo = echo.finish(Duration::ZERO);
+    // The echo stops 5 s after its last message: all that the node published is printed.
+    let echo = echo.finish(Duration::from_secs(90));
     node.sigterm();
     let node = node.finish(Duration::from_secs(10));
     let _ = joints.finish(Duration::ZERO);
@@ -613,7 +614,13 @@ fn run_places_people_in_base_link_from_joint_states() {
     // loaded machine, where the node drops stale frames).
     let published = summary["frames_processed"].as_u64().unwrap() as usize;
     assert!(published >= 15, "{published} frames published; node stderr:\n{}", node.stderr);
-    assert!(fov.len() + 1 >= published, "{} of {published} on /humans/fov; node stderr:\n{}", fov.len(), node.stderr);
+    let echo_done = lines(&echo.stdout).into_iter().find(|l| l["done"] == true);
+    assert!(
+        fov.len() + 1 >= published,
+        "{} of {published} on /humans/fov; echo: {echo_done:?}; node stderr:\n{}",
+        fov.len(),
+        node.stderr
+    );
     let (mut worst, mut bearings) = (0f64, Vec::new());
     for m in &fov {
         assert_eq!(m["header"]["frame_id"], "base_link");

@@ -101,6 +101,8 @@ struct Run {
     exited_in: Duration,
     exit_code: Option<i32>,
     sent_stamps: Vec<f64>,
+    /// The echo's own lines (ready, done with its counts), for failure messages.
+    echo_notes: Vec<Value>,
 }
 
 /// Everything one live run needs.
@@ -121,7 +123,7 @@ impl Live<'_> {
             std::thread::sleep(late);
             self.master.launch();
         }
-        let mut echo_args = vec!["--duration".to_string(), "40".to_string()];
+        let mut echo_args = s(&["--duration", "60", "--idle", "5"]);
         echo_args.extend(self.echo_topics.iter().cloned());
         let echo_args: Vec<&str> = echo_args.iter().map(String::as_str).collect();
         let mut echo = self.master.python("echo.py", &echo_args);
@@ -132,17 +134,19 @@ impl Live<'_> {
         let publisher = self.master.python("pub_frames.py", &pub_args).finish(Duration::from_secs(120));
         assert!(publisher.exited && publisher.status.success(), "pub_frames.py: {}", publisher.stderr);
         let sent_stamps = lines(&publisher.stdout).iter().filter_map(|l| l["stamp"].as_f64()).collect();
-        std::thread::sleep(Duration::from_millis(1500));
-        let echo = echo.finish(Duration::ZERO);
+        // The echo stops 5 s after its last message: all that the node published is printed.
+        let echo = echo.finish(Duration::from_secs(90));
         node.sigterm();
         let t = Instant::now();
         let node = node.finish(Duration::from_secs(10));
         let exited_in = t.elapsed();
         assert!(node.exited, "pepper-kit run did not stop within 10 s of SIGTERM");
         let mut topics: HashMap<String, Vec<Value>> = HashMap::new();
+        let mut echo_notes = Vec::new();
         for l in lines(&echo.stdout) {
-            if let Some(topic) = l["topic"].as_str() {
-                topics.entry(topic.to_string()).or_default().push(l["msg"].clone());
+            match l["topic"].as_str() {
+                Some(topic) => topics.entry(topic.to_string()).or_default().push(l["msg"].clone()),
+                None => echo_notes.push(l),
             }
         }
         Run {
@@ -152,6 +156,7 @@ impl Live<'_> {
             exited_in,
             exit_code: node.status.code(),
             sent_stamps,
+            echo_notes,
         }
     }
 }
@@ -210,7 +215,13 @@ fn run_publishes_the_people_of_a_real_photo() {
     // processes fewer than the 30 sent, and drops the stale ones).
     let published = run.summary()["frames_processed"].as_u64().unwrap() as usize;
     assert!(published >= 10, "{published} frames published; stderr:\n{}", run.stderr);
-    assert!(fov.len() + 1 >= published, "{} of {published} on /humans/fov; stderr:\n{}", fov.len(), run.stderr);
+    assert!(
+        fov.len() + 1 >= published,
+        "{} of {published} on /humans/fov; echo: {:?}; stderr:\n{}",
+        fov.len(),
+        run.echo_notes,
+        run.stderr
+    );
     for m in fov {
         let stamp = m["header"]["stamp"].as_f64().unwrap();
         assert!(run.sent_stamps.iter().any(|s| (s - stamp).abs() < 1e-6), "stamp {stamp} was never sent");

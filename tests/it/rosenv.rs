@@ -113,7 +113,11 @@ impl Master {
         self.env(&mut cmd)
             .current_dir(root())
             .env_remove("PEPPER_KIT_CONFIG")
-            .env("PEPPER_KIT_LOG", "pepper_kit=info")
+            // PEPPER_KIT_TEST_LOG overrides, e.g. roslibrust_ros1=debug to see lagging subscribers.
+            .env(
+                "PEPPER_KIT_LOG",
+                std::env::var("PEPPER_KIT_TEST_LOG").unwrap_or_else(|_| "pepper_kit=info,roslibrust_ros1=info".into()),
+            )
             .args(["run", "--json"])
             .args(args);
         Proc::spawn(cmd, self.home.path(), "pepper-kit")

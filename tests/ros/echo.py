@@ -3,16 +3,25 @@
 {"topic": ..., "type": ..., "msg": {...}}. The classes come from the generated Python
 messages on PYTHONPATH, so the connection itself checks the publisher's MD5 sum.
 
-  echo.py --duration S [--connect-timeout S] TOPIC:pkg/Type [TOPIC:pkg/Type ...]
+  echo.py --duration S [--connect-timeout S] [--idle S] TOPIC:pkg/Type [TOPIC:pkg/Type ...]
 
 "ready" is printed once every topic has a connected publisher (or after --connect-timeout):
 rospy connects asynchronously, and on a loaded machine the first seconds of messages would
-otherwise be lost before the connections exist.
+otherwise be lost before the connections exist. With --idle, it exits once no message has
+arrived for that long (after the first), having printed all it received: on a loaded machine
+the printing lags behind the publishers by seconds, and a fixed stop would cut the queued
+messages off. Last comes {"done": true, "counts": {TOPIC: N}, "connected": {...}}.
+
+The callbacks only queue; one writer thread prints. A write to a file can stall for seconds
+under another process's disk writes, and a callback stalled in print stops its connection
+from reading: the socket fills, and the publisher, whose queue is a few messages, drops the rest.
 """
 import argparse
 import importlib
 import json
+import queue
 import sys
+import threading
 import time
 
 import rospy
@@ -35,26 +44,48 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--connect-timeout", type=float, default=20.0)
+    ap.add_argument("--idle", type=float, default=0.0)
     ap.add_argument("topics", nargs="+")
     a = ap.parse_args()
     rospy.init_node("echo", anonymous=True, disable_signals=True)
     subs = []
+    arrivals = []
+    counts = {}
+    out = queue.Queue()
+
+    def writer():
+        while True:
+            line = out.get()
+            print(line, flush=True)
+            out.task_done()
+
+    threading.Thread(target=writer, daemon=True).start()
     for spec in a.topics:
         topic, typ = spec.rsplit(":", 1)
         pkg, name = typ.split("/")
         cls = getattr(importlib.import_module(pkg + ".msg"), name)
 
         def cb(msg, topic=topic, typ=typ):
-            print(json.dumps({"topic": topic, "type": typ, "msg": to_plain(msg),
-                              "received": time.time()}), flush=True)
+            received = time.time()
+            arrivals.append(received)
+            counts[topic] = counts.get(topic, 0) + 1
+            out.put(json.dumps({"topic": topic, "type": typ, "msg": to_plain(msg), "received": received}))
 
         subs.append(rospy.Subscriber(topic, cls, cb, queue_size=100))
     deadline = time.time() + a.connect_timeout
     while time.time() < deadline and not all(s.get_num_connections() > 0 for s in subs):
         time.sleep(0.05)
     connected = {s.name: s.get_num_connections() for s in subs}
-    print(json.dumps({"ready": True, "connected": connected}), flush=True)
-    time.sleep(a.duration)
+    out.put(json.dumps({"ready": True, "connected": connected}))
+    end = time.time() + a.duration
+    while time.time() < end:
+        if a.idle > 0 and arrivals and time.time() - arrivals[-1] > a.idle:
+            break
+        time.sleep(0.1)
+    # What arrived, for a failing test to show, after all of it.
+    out.put(json.dumps({"done": True, "counts": dict(counts),
+                        "connected": {s.name: s.get_num_connections() for s in subs}}))
+    out.join()
 
 
 if __name__ == "__main__":
