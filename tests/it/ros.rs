@@ -443,10 +443,19 @@ fn rostopic_reads_the_runtime_topics() {
     let position = body.replace("/skeleton2d", "/position");
     let (ok, pos) = rostopic(&["echo", "-n", "1", &position]);
     assert!(ok && pos.contains("frame_id: \"camera_link\""), "{pos}");
+    // A subscriber of the wrong type gets nothing, and the node says why (roslibrust's
+    // warning, passed to the log).
+    let wrong = master
+        .python("echo.py", &["--connect-timeout", "5", "--duration", "3", "/humans/fov:hri_msgs/IdsList"])
+        .finish(Duration::from_secs(60));
+    let wrong_lines = lines(&wrong.stdout);
+    assert!(wrong_lines.iter().all(|l| l["topic"].is_null()), "a wrong type was served: {}", wrong.stdout);
+    assert!(wrong_lines.iter().any(|l| l["done"] == true), "echo.py: {}", wrong.stderr);
     let _ = publisher.finish(Duration::from_secs(60));
     node.sigterm();
     let out = node.finish(Duration::from_secs(10));
     assert!(out.exited && out.status.success(), "{}", out.stderr);
+    assert!(out.stderr.contains("md5sums do not match"), "the refused subscriber is not said:\n{}", out.stderr);
 }
 
 /// The walkthrough of docs/ros.md: the sample frame folder as a bag, played by the real

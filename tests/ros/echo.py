@@ -10,16 +10,17 @@ rospy connects asynchronously, and on a loaded machine the first seconds of mess
 otherwise be lost before the connections exist. With --idle, it exits once no message has
 arrived for that long (after the first), having printed all it received: on a loaded machine
 the printing lags behind the publishers by seconds, and a fixed stop would cut the queued
-messages off. Last comes {"done": true, "counts": {TOPIC: N}, "connected": {...}}.
+messages off. Last comes {"done": true, "cpu": SECONDS, "counts": {TOPIC: N}, "connected": {...}}
+(its own CPU time, to tell a starved echo from a stalled one).
 
-The callbacks only queue; one writer thread prints. A write to a file can stall for seconds
-under another process's disk writes, and a callback stalled in print stops its connection
-from reading: the socket fills, and the publisher, whose queue is a few messages, drops the rest.
+The callbacks only queue; one writer thread prints, so a write that stalls (a busy disk)
+never holds up rospy's reading of the sockets, where a publisher's short queue would overflow.
 """
 import argparse
 import importlib
 import json
 import queue
+import resource
 import sys
 import threading
 import time
@@ -83,7 +84,8 @@ def main():
             break
         time.sleep(0.1)
     # What arrived, for a failing test to show, after all of it.
-    out.put(json.dumps({"done": True, "counts": dict(counts),
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    out.put(json.dumps({"done": True, "cpu": ru.ru_utime + ru.ru_stime, "counts": dict(counts),
                         "connected": {s.name: s.get_num_connections() for s in subs}}))
     out.join()
 
