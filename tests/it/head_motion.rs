@@ -546,7 +546,7 @@ pub fn camera_pose_in_base(yaw: f64, pitch: f64, down_deg: f64) -> nalgebra::Iso
 #[test]
 fn run_places_people_in_base_link_from_joint_states() {
     use crate::ros_scene::{Plane, scene_dir};
-    use crate::rosenv::{Master, lines, serial};
+    use crate::rosenv::{Master, assert_every_published_frame_arrived, lines, serial};
     use std::time::Duration;
     let _one = serial();
     let plane = Plane { yaw_deg: 30.0, distance_m: 2.5 };
@@ -562,8 +562,7 @@ fn run_places_people_in_base_link_from_joint_states() {
     let yaw_at = |t: f64| amplitude * (2.0 * PI * t / period).sin();
     let node = master.pepper_kit_run(&["--extrinsics", ext.to_str().unwrap()]);
     let joints = master.python("pub_joints.py", &["--duration", "25", "--period-s", "20", "--bad", "3"]);
-    let mut echo = master
-        .python("echo.py", &["--duration", "60", "--idle", "5", "/humans/fov:people_det_msgs/HumanDetectionFovArray"]);
+    let mut echo = master.echo_until_idle(&["/humans/fov:people_det_msgs/HumanDetectionFovArray"]);
     echo.wait_for("ready", Duration::from_secs(30));
     let publisher = master
         .python("pub_frames.py", &[scene.path().to_str().unwrap(), "--rate", "5", "--count", "40"])
@@ -576,7 +575,6 @@ fn run_places_people_in_base_link_from_joint_states() {
     master.env(&mut cmd).args(["30", "/usr/bin/rostopic", "echo", "-n1", "/tf_static"]);
     let tf = cmd.output().unwrap();
     let tf_text = String::from_utf8_lossy(&tf.stdout).to_string();
-    // The echo stops 5 s after its last message: all that the node published is printed.
     let echo = echo.finish(Duration::from_secs(90));
     node.sigterm();
     let node = node.finish(Duration::from_secs(10));
@@ -610,17 +608,7 @@ fn run_places_people_in_base_link_from_joint_states() {
     let fov: Vec<Value> =
         lines(&echo.stdout).into_iter().filter(|l| l["topic"] == "/humans/fov").map(|l| l["msg"].clone()).collect();
     let summary = lines(&node.stdout).into_iter().rev().find_map(|l| l.get("summary").cloned()).expect("a summary");
-    // Every frame the node published reached the subscriber (fewer than the 40 sent on a
-    // loaded machine, where the node drops stale frames).
-    let published = summary["frames_processed"].as_u64().unwrap() as usize;
-    assert!(published >= 15, "{published} frames published; node stderr:\n{}", node.stderr);
-    let echo_done = lines(&echo.stdout).into_iter().find(|l| l["done"] == true);
-    assert!(
-        fov.len() + 1 >= published,
-        "{} of {published} on /humans/fov; echo: {echo_done:?}; node stderr:\n{}",
-        fov.len(),
-        node.stderr
-    );
+    assert_every_published_frame_arrived(&summary, fov.len(), 15, &echo.stdout, &node.stderr);
     let (mut worst, mut bearings) = (0f64, Vec::new());
     for m in &fov {
         assert_eq!(m["header"]["frame_id"], "base_link");

@@ -14,7 +14,7 @@ use super::common::root;
 use super::ros_scene::{
     Plane, detected, faces_like_the_photo, looks_towards_the_camera, quaternion_yaw_deg, scene_dir, surface, xyz,
 };
-use super::rosenv::{Master, lines, python_msgs, require_ros, serial};
+use super::rosenv::{Master, assert_every_published_frame_arrived, lines, python_msgs, require_ros, serial};
 use pepper_kit::ros::msgs::{
     geometry_msgs, hri_msgs, people_det_msgs, realsense2_camera, sensor_msgs, std_msgs, tf2_msgs, visualization_msgs,
 };
@@ -101,8 +101,7 @@ struct Run {
     exited_in: Duration,
     exit_code: Option<i32>,
     sent_stamps: Vec<f64>,
-    /// The echo's own lines (ready, done with its counts), for failure messages.
-    echo_notes: Vec<Value>,
+    echo_stdout: String,
 }
 
 /// Everything one live run needs.
@@ -123,10 +122,8 @@ impl Live<'_> {
             std::thread::sleep(late);
             self.master.launch();
         }
-        let mut echo_args = s(&["--duration", "60", "--idle", "5"]);
-        echo_args.extend(self.echo_topics.iter().cloned());
-        let echo_args: Vec<&str> = echo_args.iter().map(String::as_str).collect();
-        let mut echo = self.master.python("echo.py", &echo_args);
+        let echo_topics: Vec<&str> = self.echo_topics.iter().map(String::as_str).collect();
+        let mut echo = self.master.echo_until_idle(&echo_topics);
         echo.wait_for("ready", Duration::from_secs(30));
         let mut pub_args = vec![scene.to_str().unwrap().to_string()];
         pub_args.extend(self.publisher_args.iter().cloned());
@@ -134,7 +131,6 @@ impl Live<'_> {
         let publisher = self.master.python("pub_frames.py", &pub_args).finish(Duration::from_secs(120));
         assert!(publisher.exited && publisher.status.success(), "pub_frames.py: {}", publisher.stderr);
         let sent_stamps = lines(&publisher.stdout).iter().filter_map(|l| l["stamp"].as_f64()).collect();
-        // The echo stops 5 s after its last message: all that the node published is printed.
         let echo = echo.finish(Duration::from_secs(90));
         node.sigterm();
         let t = Instant::now();
@@ -142,11 +138,9 @@ impl Live<'_> {
         let exited_in = t.elapsed();
         assert!(node.exited, "pepper-kit run did not stop within 10 s of SIGTERM");
         let mut topics: HashMap<String, Vec<Value>> = HashMap::new();
-        let mut echo_notes = Vec::new();
         for l in lines(&echo.stdout) {
-            match l["topic"].as_str() {
-                Some(topic) => topics.entry(topic.to_string()).or_default().push(l["msg"].clone()),
-                None => echo_notes.push(l),
+            if let Some(topic) = l["topic"].as_str() {
+                topics.entry(topic.to_string()).or_default().push(l["msg"].clone());
             }
         }
         Run {
@@ -156,7 +150,7 @@ impl Live<'_> {
             exited_in,
             exit_code: node.status.code(),
             sent_stamps,
-            echo_notes,
+            echo_stdout: echo.stdout,
         }
     }
 }
@@ -211,17 +205,7 @@ fn run_publishes_the_people_of_a_real_photo() {
 
     // Stamps are the images' own.
     let fov = run.msgs("/humans/fov");
-    // Every frame the node published reached the subscriber (on a loaded machine the node
-    // processes fewer than the 30 sent, and drops the stale ones).
-    let published = run.summary()["frames_processed"].as_u64().unwrap() as usize;
-    assert!(published >= 10, "{published} frames published; stderr:\n{}", run.stderr);
-    assert!(
-        fov.len() + 1 >= published,
-        "{} of {published} on /humans/fov; echo: {:?}; stderr:\n{}",
-        fov.len(),
-        run.echo_notes,
-        run.stderr
-    );
+    assert_every_published_frame_arrived(run.summary(), fov.len(), 10, &run.echo_stdout, &run.stderr);
     for m in fov {
         let stamp = m["header"]["stamp"].as_f64().unwrap();
         assert!(run.sent_stamps.iter().any(|s| (s - stamp).abs() < 1e-6), "stamp {stamp} was never sent");

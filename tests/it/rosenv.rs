@@ -107,6 +107,14 @@ impl Master {
         Proc::spawn(cmd, self.home.path(), script)
     }
 
+    /// tests/ros/echo.py on `topics` ("TOPIC:pkg/Type"), draining: it stops 5 s after its
+    /// last message (60 s at most), having printed all it received. Wait for "ready" before
+    /// publishing, and give its `finish` the time to drain (90 s).
+    pub fn echo_until_idle(&self, topics: &[&str]) -> Proc {
+        let args: Vec<&str> = ["--duration", "60", "--idle", "5"].into_iter().chain(topics.iter().copied()).collect();
+        self.python("echo.py", &args)
+    }
+
     /// `pepper-kit run --json ARGS` against this master, its output in files.
     pub fn pepper_kit_run(&self, args: &[&str]) -> Proc {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_pepper-kit"));
@@ -249,4 +257,23 @@ impl Drop for Proc {
 /// The JSON lines of an output.
 pub fn lines(text: &str) -> Vec<serde_json::Value> {
     text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
+}
+
+/// Asserts that the node published at least `floor` frames (its summary's `frames_processed`:
+/// a loaded machine processes fewer than were sent, and drops the stale ones), and that every
+/// one reached the subscriber, which got `received` of them (one may be cut by the stop).
+pub fn assert_every_published_frame_arrived(
+    summary: &serde_json::Value,
+    received: usize,
+    floor: usize,
+    echo_stdout: &str,
+    node_stderr: &str,
+) {
+    let published = summary["frames_processed"].as_u64().unwrap() as usize;
+    assert!(published >= floor, "{published} frames published; node stderr:\n{node_stderr}");
+    let done = lines(echo_stdout).into_iter().find(|l| l["done"] == true);
+    assert!(
+        received + 1 >= published,
+        "{received} of {published} reached the subscriber; echo: {done:?}; node stderr:\n{node_stderr}"
+    );
 }

@@ -50,7 +50,7 @@ def main():
     a = ap.parse_args()
     rospy.init_node("echo", anonymous=True, disable_signals=True)
     subs = []
-    arrivals = []
+    last_arrival = [None]
     counts = {}
     out = queue.Queue()
 
@@ -68,7 +68,7 @@ def main():
 
         def cb(msg, topic=topic, typ=typ):
             received = time.time()
-            arrivals.append(received)
+            last_arrival[0] = received
             counts[topic] = counts.get(topic, 0) + 1
             out.put(json.dumps({"topic": topic, "type": typ, "msg": to_plain(msg), "received": received}))
 
@@ -76,17 +76,19 @@ def main():
     deadline = time.time() + a.connect_timeout
     while time.time() < deadline and not all(s.get_num_connections() > 0 for s in subs):
         time.sleep(0.05)
-    connected = {s.name: s.get_num_connections() for s in subs}
-    out.put(json.dumps({"ready": True, "connected": connected}))
+    def connected():
+        return {s.name: s.get_num_connections() for s in subs}
+
+    out.put(json.dumps({"ready": True, "connected": connected()}))
     end = time.time() + a.duration
     while time.time() < end:
-        if a.idle > 0 and arrivals and time.time() - arrivals[-1] > a.idle:
+        if a.idle > 0 and last_arrival[0] is not None and time.time() - last_arrival[0] > a.idle:
             break
         time.sleep(0.1)
     # What arrived, for a failing test to show, after all of it.
     ru = resource.getrusage(resource.RUSAGE_SELF)
     out.put(json.dumps({"done": True, "cpu": ru.ru_utime + ru.ru_stime, "counts": dict(counts),
-                        "connected": {s.name: s.get_num_connections() for s in subs}}))
+                        "connected": connected()}))
     out.join()
 
 
