@@ -25,7 +25,7 @@ use pathfinding::prelude::{Matrix, kuhn_munkres_min};
 use serde::{Deserialize, Serialize};
 
 use super::kalman::{AngleFilter, PositionFilter};
-use super::orient::Estimate;
+use super::orient::{Estimate, wrap_deg};
 
 /// `[track]` settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -65,6 +65,11 @@ pub struct TrackerParams {
     pub yaw_outlier_deg: f32,
     /// Disagreements (net of agreements) after which the yaw filter starts again.
     pub yaw_outlier_frames: u32,
+    /// Consecutive confident disagreements (sigma at most `yaw_turn_sigma_deg`) that agree
+    /// with each other, after which the yaw filter starts again sooner: a quick turn, not a
+    /// one-off left/right swap nor an ambiguous back view.
+    pub yaw_turn_frames: u32,
+    pub yaw_turn_sigma_deg: f32,
     /// A torso yaw not measured for this long is reported as missing, seconds.
     pub heading_hold_s: f64,
     /// Faster than this, and only in a frame without a torso measurement, the walking
@@ -95,6 +100,8 @@ impl Default for TrackerParams {
             yaw_sigma_floor_deg: 4.0,
             yaw_outlier_deg: 60.0,
             yaw_outlier_frames: 4,
+            yaw_turn_frames: 2,
+            yaw_turn_sigma_deg: 15.0,
             heading_hold_s: 0.5,
             walk_speed_mps: 0.5,
             walk_heading_sigma_deg: 45.0,
@@ -113,6 +120,7 @@ impl TrackerParams {
             ("track.position_sigma_m", self.position_sigma_m),
             ("track.yaw_sigma_floor_deg", self.yaw_sigma_floor_deg),
             ("track.yaw_outlier_deg", self.yaw_outlier_deg),
+            ("track.yaw_turn_sigma_deg", self.yaw_turn_sigma_deg),
             ("track.walk_heading_sigma_deg", self.walk_heading_sigma_deg),
         ];
         for (key, v) in positive {
@@ -141,8 +149,8 @@ impl TrackerParams {
         if self.min_hits == 0 {
             return Err("track.min_hits must be at least 1".to_string());
         }
-        if self.yaw_outlier_frames == 0 {
-            return Err("track.yaw_outlier_frames must be at least 1".to_string());
+        if self.yaw_outlier_frames == 0 || self.yaw_turn_frames == 0 {
+            return Err("track.yaw_outlier_frames and track.yaw_turn_frames must be at least 1".to_string());
         }
         Ok(())
     }
@@ -168,6 +176,9 @@ struct YawTrack {
     last_measured: f64,
     /// Disagreements net of agreements since the last restart.
     disagreements: u32,
+    /// The latest run of consecutive disagreements agreeing with each other: the last one's
+    /// yaw and variance, and how many.
+    turn: Option<(f32, f64, u32)>,
 }
 
 #[derive(Clone, Debug)]
@@ -182,7 +193,7 @@ struct Track {
     reported: bool,
     /// Lost and frozen where last seen.
     frozen: bool,
-    /// The gaze was measured in the latest frame.
+    /// The gaze was measured in the latest frame the person was seen.
     gaze_now: bool,
 }
 
@@ -206,7 +217,10 @@ pub struct TrackedPerson {
     /// Filtered torso yaw, degrees, and its sigma; missing when not measured for
     /// `heading_hold_s`.
     pub torso: Option<Estimate>,
-    /// Filtered gaze yaw and its sigma; missing unless measured this frame.
+    /// Filtered gaze yaw and its sigma; missing unless measured this frame, or, when the
+    /// person is not seen at all this frame, in the last frame they were (for at most
+    /// `heading_hold_s`): a missed detection says nothing about where they look, a face
+    /// no longer seen does.
     pub gaze: Option<Estimate>,
 }
 
@@ -232,7 +246,11 @@ fn report(t: &mut Track, observation: Option<usize>, next_id: &mut u32, p: &Trac
         position: t.position.position(),
         velocity: t.position.velocity(),
         torso: t.torso.as_ref().filter(|y| now - y.last_measured <= p.heading_hold_s).map(filtered),
-        gaze: t.gaze.as_ref().filter(|_| t.gaze_now).map(filtered),
+        gaze: t
+            .gaze
+            .as_ref()
+            .filter(|y| t.gaze_now && (observation.is_some() || now - y.last_measured <= p.heading_hold_s))
+            .map(filtered),
     }
 }
 
@@ -321,6 +339,7 @@ impl Tracker {
             filter: AngleFilter::new(m.yaw_deg, r, 900.0, p.yaw_accel_noise),
             last_measured: now,
             disagreements: 0,
+            turn: None,
         };
         let Some(y) = slot.as_mut().filter(|y| now - y.last_measured <= p.heading_hold_s + 1.0) else {
             *slot = Some(fresh);
@@ -330,11 +349,18 @@ impl Tracker {
         let gate = (p.yaw_outlier_deg as f64).max(3.0 * y.filter.innovation_var(r).sqrt());
         if innovation > gate {
             y.disagreements += 1;
-            if y.disagreements >= p.yaw_outlier_frames {
+            let run = match y.turn {
+                _ if m.sigma_deg > p.yaw_turn_sigma_deg => 0,
+                Some((yaw, r0, n)) if (wrap_deg(m.yaw_deg - yaw).abs() as f64) <= 3.0 * (r + r0).sqrt() => n + 1,
+                _ => 1,
+            };
+            y.turn = (run > 0).then_some((m.yaw_deg, r, run));
+            if y.disagreements >= p.yaw_outlier_frames || run >= p.yaw_turn_frames {
                 *y = fresh;
             }
             return;
         }
+        y.turn = None;
         y.disagreements = y.disagreements.saturating_sub(1);
         y.filter.update(m.yaw_deg, r);
         y.last_measured = now;
@@ -434,7 +460,6 @@ impl Tracker {
         for (t, matched) in self.tracks.iter_mut().zip(&matched_tracks) {
             if !matched {
                 t.misses += 1;
-                t.gaze_now = false;
             }
         }
 
@@ -650,6 +675,27 @@ mod tests {
     }
 
     #[test]
+    fn a_quick_confident_turn_is_followed_from_its_second_frame_and_a_vague_one_later() {
+        let turn = |sigma: f32| {
+            let mut t = Tracker::new(TrackerParams::default());
+            let cam = Vector3::zeros();
+            for i in 0..5 {
+                t.update(i as f64 / 30.0, &[facing(obs(2.0, 0.0), 180.0, 8.0)], &cam);
+            }
+            (5..9)
+                .map(|i| {
+                    t.update(i as f64 / 30.0, &[facing(obs(2.0, 0.0), 90.0, sigma)], &cam)[0].torso.unwrap().yaw_deg
+                })
+                .collect::<Vec<f32>>()
+        };
+        let quick = turn(8.0);
+        assert!((quick[0] - 180.0).abs() < 1.0 && (quick[1] - 90.0).abs() < 1.0, "{quick:?}");
+        // Measurements too vague to be sure of (a back view): the count of disagreements decides.
+        let vague = turn(20.0);
+        assert!(vague[..3].iter().all(|y| (y - 180.0).abs() < 1.0) && (vague[3] - 90.0).abs() < 1.0, "{vague:?}");
+    }
+
+    #[test]
     fn the_gaze_is_never_stale() {
         let mut t = Tracker::new(TrackerParams::default());
         let cam = Vector3::zeros();
@@ -660,6 +706,31 @@ mod tests {
         }
         let out = t.update(5.0 / 30.0, &[facing(obs(2.0, 0.0), 0.0, 8.0)], &cam);
         assert_eq!(out[0].gaze, None);
+        // Nor does it come back while the person is missed after that.
+        let out = t.update(6.0 / 30.0, &[], &cam);
+        assert_eq!((out.len(), out[0].gaze), (1, None));
+    }
+
+    #[test]
+    fn a_missed_detection_holds_the_gaze_for_a_moment() {
+        let mut t = Tracker::new(TrackerParams { heading_hold_s: 0.2, ..TrackerParams::default() });
+        let cam = Vector3::zeros();
+        let mut with_gaze = obs(2.0, 0.0);
+        with_gaze.gaze = Some(Estimate { yaw_deg: 150.0, sigma_deg: 6.0 });
+        for i in 0..5 {
+            t.update(i as f64 / 30.0, &[with_gaze.clone()], &cam);
+        }
+        // Not detected at all: the gaze from the frame before, a little less certain.
+        let seen = t.update(5.0 / 30.0, &[with_gaze.clone()], &cam)[0].gaze.unwrap();
+        let missed = t.update(6.0 / 30.0, &[], &cam);
+        let held = missed[0].gaze.expect("the gaze held through a missed detection");
+        assert!((held.yaw_deg - 150.0).abs() < 1.0 && held.sigma_deg > seen.sigma_deg, "{seen:?} {held:?}");
+        // Missed for longer than heading_hold_s: still reported, without a gaze.
+        let mut out = missed;
+        for i in 7..13 {
+            out = t.update(i as f64 / 30.0, &[], &cam);
+        }
+        assert_eq!((out.len(), out[0].gaze), (1, None), "{out:?}");
     }
 
     #[test]
