@@ -167,6 +167,109 @@ impl AngleFilter {
     }
 }
 
+/// The state of `f` relative to `base`, the angle wrapped.
+fn offset(f: &AngleFilter, base: &Vector2<f64>) -> Vector2<f64> {
+    Vector2::new(wrap_deg((f.state[0] - base[0]) as f32) as f64, f.state[1] - base[1])
+}
+
+/// The weighted mixture of two filters' Gaussians, as one state and covariance (the angle
+/// taken relative to `base`, so that the mixture does not straddle the wrap at +-180).
+fn mixture(models: &[AngleFilter; 2], weights: [f64; 2], base: &Vector2<f64>) -> (Vector2<f64>, Matrix2<f64>) {
+    let ds = [offset(&models[0], base), offset(&models[1], base)];
+    let mean = ds[0] * weights[0] + ds[1] * weights[1];
+    let mut cov = Matrix2::zeros();
+    for ((m, d), w) in models.iter().zip(ds).zip(weights) {
+        let e = d - mean;
+        cov += (m.cov + e * e.transpose()) * w;
+    }
+    (Vector2::new(wrap_deg((base[0] + mean[0]) as f32) as f64, base[1] + mean[1]), cov)
+}
+
+/// A yaw followed by two [`AngleFilter`]s at once, a steady one (little angular acceleration:
+/// a head held still, averaged over many frames) and an agile one (a head turning), weighed by
+/// how well each has predicted the measurements: the interacting multiple model filter
+/// (Blom and Bar-Shalom, 1988). Either model may become the other at `switch_hz`.
+#[derive(Clone, Debug)]
+pub struct TwoSpeedAngleFilter {
+    /// Steady, agile.
+    models: [AngleFilter; 2],
+    /// Each model's probability.
+    prob: [f64; 2],
+    switch_hz: f64,
+}
+
+impl TwoSpeedAngleFilter {
+    /// `accel_noise`: the steady and the agile model's angular-acceleration noise spectral
+    /// densities, (deg/s^2)^2 per Hz.
+    pub fn new(yaw_deg: f32, var_deg2: f64, rate_var: f64, accel_noise: [f64; 2], switch_hz: f64) -> Self {
+        TwoSpeedAngleFilter {
+            models: accel_noise.map(|q| AngleFilter::new(yaw_deg, var_deg2, rate_var, q)),
+            prob: [0.5, 0.5],
+            switch_hz,
+        }
+    }
+
+    /// The two models mixed into one estimate.
+    fn combined(&self) -> (Vector2<f64>, Matrix2<f64>) {
+        mixture(&self.models, self.prob, &self.models[1].state)
+    }
+
+    /// The probability that the steady model is the right one.
+    pub fn steady_probability(&self) -> f64 {
+        self.prob[0]
+    }
+
+    pub fn predict(&mut self, dt: f64) {
+        if dt <= 0.0 {
+            return;
+        }
+        let stay = (-self.switch_hz * dt).exp();
+        let from_to = |i: usize, j: usize| if i == j { stay } else { 1.0 - stay };
+        let predicted: [f64; 2] = std::array::from_fn(|j| (0..2).map(|i| from_to(i, j) * self.prob[i]).sum());
+        let before = self.models.clone();
+        for (j, model) in self.models.iter_mut().enumerate() {
+            // Each model starts from the mixture of where both were, weighed by how likely
+            // each is to have become this one.
+            let weights = [0, 1].map(|i| from_to(i, j) * self.prob[i] / predicted[j].max(1e-300));
+            (model.state, model.cov) = mixture(&before, weights, &before[j].state);
+            model.predict(dt);
+        }
+        self.prob = predicted;
+    }
+
+    /// The wrapped innovation of a measurement against the mixed estimate (degrees).
+    pub fn innovation(&self, z_deg: f32) -> f64 {
+        wrap_deg(z_deg - self.combined().0[0] as f32) as f64
+    }
+
+    /// Variance of that innovation for a measurement of variance `r` (deg^2).
+    pub fn innovation_var(&self, r: f64) -> f64 {
+        self.combined().1[(0, 0)] + r
+    }
+
+    pub fn update(&mut self, z_deg: f32, r: f64) {
+        let likelihood = self.models.each_mut().map(|m| {
+            let (y, s) = (m.innovation(z_deg), m.innovation_var(r));
+            m.update(z_deg, r);
+            (-0.5 * y * y / s).exp() / s.sqrt()
+        });
+        let total = likelihood[0] * self.prob[0] + likelihood[1] * self.prob[1];
+        if total > 1e-300 {
+            self.prob = [0, 1].map(|j| likelihood[j] * self.prob[j] / total);
+        }
+    }
+
+    /// Yaw in degrees, (-180, 180].
+    pub fn yaw_deg(&self) -> f32 {
+        wrap_deg(self.combined().0[0] as f32)
+    }
+
+    /// Standard deviation of the yaw estimate, degrees.
+    pub fn sigma_deg(&self) -> f32 {
+        self.combined().1[(0, 0)].sqrt() as f32
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -182,6 +285,63 @@ mod tests {
         assert!((f.position().x - 3.0).abs() < 0.02);
         // A far measurement is far in Mahalanobis terms too.
         assert!(f.mahalanobis2(Vector3::new(5.0, 0.0, 1.0), 0.0004) > 100.0);
+    }
+
+    /// RMS error against `truth(t)` of a filter fed noisy measurements (sigma 6 degrees) of
+    /// it at 30 fps for 2 s, after the first 0.5 s.
+    fn rms_following(mut predict_update: impl FnMut(f64, f32) -> f32, truth: impl Fn(f64) -> f32) -> f32 {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let noise = Normal::new(0.0f32, 6.0).unwrap();
+        let mut sq = Vec::new();
+        for i in 1..=60 {
+            let t = i as f64 / 30.0;
+            let yaw = predict_update(1.0 / 30.0, wrap_deg(truth(t) + noise.sample(&mut rng)));
+            if t > 0.5 {
+                sq.push(wrap_deg(yaw - truth(t)).powi(2));
+            }
+        }
+        (sq.iter().sum::<f32>() / sq.len() as f32).sqrt()
+    }
+
+    #[test]
+    fn the_two_speed_filter_averages_a_still_head_and_follows_a_turning_one() {
+        let (steady, agile) = (5000.0, 160000.0);
+        let single = |q: f64| {
+            let mut f = AngleFilter::new(170.0, 36.0, 900.0, q);
+            move |dt: f64, z: f32| {
+                f.predict(dt);
+                f.update(z, 36.0);
+                f.yaw_deg()
+            }
+        };
+        let two = |probability: std::rc::Rc<std::cell::Cell<f64>>| {
+            let mut f = TwoSpeedAngleFilter::new(170.0, 36.0, 900.0, [steady, agile], 1.5);
+            move |dt: f64, z: f32| {
+                f.predict(dt);
+                f.update(z, 36.0);
+                probability.set(f.steady_probability());
+                f.yaw_deg()
+            }
+        };
+        // A head held still at 170 degrees, near the wrap: nearly as well averaged as by the
+        // steady filter alone (3.0 degrees here), better than by the agile one (4.1).
+        let still = |_: f64| 170.0f32;
+        let p = std::rc::Rc::new(std::cell::Cell::new(0.0));
+        let (two_still, agile_still) = (rms_following(two(p.clone()), still), rms_following(single(agile), still));
+        assert!(two_still < 0.9 * agile_still, "still: {two_still} against the agile filter's {agile_still}");
+        assert!(p.get() > 0.6, "the steady model is the likely one: {}", p.get());
+        // A head looking left and right (+-45 degrees, 0.7 Hz) through 180: nearly as well
+        // followed as by the agile filter alone (4.4), far better than by the steady one (9.0).
+        let turning = |t: f64| wrap_deg(170.0 + 45.0 * (std::f64::consts::TAU * 0.7 * t).sin() as f32);
+        let (two_turning, steady_turning) =
+            (rms_following(two(p.clone()), turning), rms_following(single(steady), turning));
+        assert!(
+            two_turning < 0.6 * steady_turning,
+            "turning: {two_turning} against the steady filter's {steady_turning}"
+        );
+        assert!(p.get() < 0.5, "the agile model is the likely one: {}", p.get());
     }
 
     #[test]

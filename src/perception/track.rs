@@ -24,7 +24,7 @@ use nalgebra::Vector3;
 use pathfinding::prelude::{Matrix, kuhn_munkres_min};
 use serde::{Deserialize, Serialize};
 
-use super::kalman::{AngleFilter, PositionFilter};
+use super::kalman::{PositionFilter, TwoSpeedAngleFilter};
 use super::orient::{Estimate, wrap_deg};
 
 /// `[track]` settings.
@@ -57,8 +57,12 @@ pub struct TrackerParams {
     pub position_sigma_m: f32,
     /// Position process noise: acceleration spectral density, (m/s^2)^2/Hz.
     pub position_accel_noise: f64,
-    /// Yaw process noise: angular acceleration spectral density, (deg/s^2)^2/Hz.
+    /// Yaw process noise: angular acceleration spectral density, (deg/s^2)^2/Hz, of the yaw
+    /// filters' agile model (a person turning) and of their steady one (holding still), and
+    /// the rate at which one becomes the other, per second.
     pub yaw_accel_noise: f64,
+    pub yaw_steady_accel_noise: f64,
+    pub yaw_model_switch_hz: f64,
     /// The smallest sigma a yaw measurement is given, degrees.
     pub yaw_sigma_floor_deg: f32,
     /// Yaw innovations above this (and three sigmas) are disagreements, degrees.
@@ -96,7 +100,9 @@ impl Default for TrackerParams {
             max_range_m: 7.0,
             position_sigma_m: 0.05,
             position_accel_noise: 4.0,
-            yaw_accel_noise: 40000.0,
+            yaw_accel_noise: 160000.0,
+            yaw_steady_accel_noise: 5000.0,
+            yaw_model_switch_hz: 1.5,
             yaw_sigma_floor_deg: 4.0,
             yaw_outlier_deg: 60.0,
             yaw_outlier_frames: 4,
@@ -143,8 +149,10 @@ impl TrackerParams {
                 return Err(format!("{key} = {v} must not be negative"));
             }
         }
-        if !(self.position_accel_noise > 0.0 && self.yaw_accel_noise > 0.0) {
-            return Err("track.position_accel_noise and track.yaw_accel_noise must be positive".to_string());
+        let noises =
+            [self.position_accel_noise, self.yaw_accel_noise, self.yaw_steady_accel_noise, self.yaw_model_switch_hz];
+        if !noises.iter().all(|v| *v > 0.0 && v.is_finite()) {
+            return Err("track.position_accel_noise, yaw_accel_noise, yaw_steady_accel_noise and yaw_model_switch_hz must be positive".to_string());
         }
         if self.min_hits == 0 {
             return Err("track.min_hits must be at least 1".to_string());
@@ -172,7 +180,7 @@ pub struct Observation {
 /// A yaw filter with its bookkeeping.
 #[derive(Clone, Debug)]
 struct YawTrack {
-    filter: AngleFilter,
+    filter: TwoSpeedAngleFilter,
     last_measured: f64,
     /// Disagreements net of agreements since the last restart.
     disagreements: u32,
@@ -336,7 +344,13 @@ impl Tracker {
         let p = &self.params;
         let r = (m.sigma_deg.max(p.yaw_sigma_floor_deg) as f64).powi(2);
         let fresh = YawTrack {
-            filter: AngleFilter::new(m.yaw_deg, r, 900.0, p.yaw_accel_noise),
+            filter: TwoSpeedAngleFilter::new(
+                m.yaw_deg,
+                r,
+                900.0,
+                [p.yaw_steady_accel_noise, p.yaw_accel_noise],
+                p.yaw_model_switch_hz,
+            ),
             last_measured: now,
             disagreements: 0,
             turn: None,
