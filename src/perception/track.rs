@@ -189,6 +189,13 @@ struct YawTrack {
     turn: Option<(f32, f64, u32)>,
 }
 
+impl YawTrack {
+    /// Last measured at most `hold_s` seconds before `now`.
+    fn measured_within(&self, now: f64, hold_s: f64) -> bool {
+        now - self.last_measured <= hold_s
+    }
+}
+
 #[derive(Clone, Debug)]
 struct Track {
     id: u32,
@@ -253,11 +260,11 @@ fn report(t: &mut Track, observation: Option<usize>, next_id: &mut u32, p: &Trac
         id: t.id,
         position: t.position.position(),
         velocity: t.position.velocity(),
-        torso: t.torso.as_ref().filter(|y| now - y.last_measured <= p.heading_hold_s).map(filtered),
+        torso: t.torso.as_ref().filter(|y| y.measured_within(now, p.heading_hold_s)).map(filtered),
         gaze: t
             .gaze
             .as_ref()
-            .filter(|y| t.gaze_now && (observation.is_some() || now - y.last_measured <= p.heading_hold_s))
+            .filter(|y| t.gaze_now && (observation.is_some() || y.measured_within(now, p.heading_hold_s)))
             .map(filtered),
     }
 }
@@ -355,7 +362,7 @@ impl Tracker {
             disagreements: 0,
             turn: None,
         };
-        let Some(y) = slot.as_mut().filter(|y| now - y.last_measured <= p.heading_hold_s + 1.0) else {
+        let Some(y) = slot.as_mut().filter(|y| y.measured_within(now, p.heading_hold_s + 1.0)) else {
             *slot = Some(fresh);
             return;
         };
