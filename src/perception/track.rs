@@ -119,15 +119,19 @@ impl Default for TrackerParams {
 impl TrackerParams {
     pub fn validate(&self) -> Result<(), String> {
         let positive = [
-            ("track.gate_m", self.gate_m),
-            ("track.reentry_gate_m", self.reentry_gate_m),
-            ("track.reentry_max_m", self.reentry_max_m),
-            ("track.max_range_m", self.max_range_m),
-            ("track.position_sigma_m", self.position_sigma_m),
-            ("track.yaw_sigma_floor_deg", self.yaw_sigma_floor_deg),
-            ("track.yaw_outlier_deg", self.yaw_outlier_deg),
-            ("track.yaw_turn_sigma_deg", self.yaw_turn_sigma_deg),
-            ("track.walk_heading_sigma_deg", self.walk_heading_sigma_deg),
+            ("track.gate_m", self.gate_m as f64),
+            ("track.reentry_gate_m", self.reentry_gate_m as f64),
+            ("track.reentry_max_m", self.reentry_max_m as f64),
+            ("track.max_range_m", self.max_range_m as f64),
+            ("track.position_sigma_m", self.position_sigma_m as f64),
+            ("track.yaw_sigma_floor_deg", self.yaw_sigma_floor_deg as f64),
+            ("track.yaw_outlier_deg", self.yaw_outlier_deg as f64),
+            ("track.yaw_turn_sigma_deg", self.yaw_turn_sigma_deg as f64),
+            ("track.walk_heading_sigma_deg", self.walk_heading_sigma_deg as f64),
+            ("track.position_accel_noise", self.position_accel_noise),
+            ("track.yaw_accel_noise", self.yaw_accel_noise),
+            ("track.yaw_steady_accel_noise", self.yaw_steady_accel_noise),
+            ("track.yaw_model_switch_hz", self.yaw_model_switch_hz),
         ];
         for (key, v) in positive {
             if !(v > 0.0 && v.is_finite()) {
@@ -148,11 +152,6 @@ impl TrackerParams {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err(format!("{key} = {v} must not be negative"));
             }
-        }
-        let noises =
-            [self.position_accel_noise, self.yaw_accel_noise, self.yaw_steady_accel_noise, self.yaw_model_switch_hz];
-        if !noises.iter().all(|v| *v > 0.0 && v.is_finite()) {
-            return Err("track.position_accel_noise, yaw_accel_noise, yaw_steady_accel_noise and yaw_model_switch_hz must be positive".to_string());
         }
         if self.min_hits == 0 {
             return Err("track.min_hits must be at least 1".to_string());
