@@ -31,7 +31,7 @@
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::keypoints::Kp;
+use super::keypoints::{Kp, is_missing};
 use super::lift::{Person3D, behind_surface};
 
 /// `[orient]` settings.
@@ -224,7 +224,8 @@ struct Cues<'a> {
     depth: [Option<f32>; 17],
     /// Depth noise at the person, metres.
     depth_sigma: f32,
-    /// Per keypoint: the densities of its score if visible and if hidden.
+    /// Per keypoint: the densities of its score if visible and if hidden (both 1 when the
+    /// keypoint is missing).
     densities: [(f32, f32); 17],
     /// The torso's midline across the line of sight (mean of the shoulders and hips placed).
     midline: Option<(f32, f32)>,
@@ -311,7 +312,15 @@ impl<'a> Cues<'a> {
             lateral,
             depth,
             depth_sigma: depth_noise_per_m2 * z * z + 0.005,
-            densities: std::array::from_fn(|i| score_densities(p.detection.keypoints[i][2])),
+            densities: std::array::from_fn(|i| {
+                // A keypoint the network did not place (outside the image) is neither seen
+                // nor hidden: no evidence either way.
+                if is_missing(&p.detection.keypoints[i]) {
+                    (1.0, 1.0)
+                } else {
+                    score_densities(p.detection.keypoints[i][2])
+                }
+            }),
             midline,
         })
     }
@@ -624,6 +633,26 @@ mod tests {
         let o = orient(&p, &OrientParams::default(), 0.0025);
         assert!(err(o.torso.unwrap().yaw_deg, 150.0) < 12.0, "{o:?}");
         assert!(err(o.gaze.unwrap().yaw_deg, 170.0) < 12.0, "{o:?}");
+    }
+
+    #[test]
+    fn keypoints_outside_the_image_are_no_evidence_of_a_hidden_side() {
+        // Close up, the hips, knees and elbows fall below the image: the network places
+        // none of them (score 0), which says nothing about which side faces the camera.
+        let params = OrientParams::default();
+        let mut worst: f32 = 0.0;
+        for yaw in (130..=230).step_by(10) {
+            let yaw = wrap_deg(yaw as f32);
+            let mut p = person(Vector2::new(1.0, 0.1), yaw, yaw);
+            for k in [Kp::LeftHip, Kp::RightHip, Kp::LeftKnee, Kp::RightKnee, Kp::LeftElbow, Kp::RightElbow] {
+                p.detection.keypoints[k as usize] = crate::perception::keypoints::MISSING;
+                p.keypoints[k as usize] = None;
+                p.rays[k as usize] = None;
+            }
+            let t = orient(&p, &params, 0.0025).torso.unwrap_or_else(|| panic!("torso at {yaw}"));
+            worst = worst.max(err(t.yaw_deg, yaw));
+        }
+        assert!(worst < 4.0, "worst torso error {worst} deg");
     }
 
     #[test]

@@ -184,12 +184,28 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
             // The truth: the robot (the camera) within half the 120 degree field of view of
             // the head's direction; a face not seen says "not in view".
             let truth_fov = angle_to(truth.head_yaw, &truth.head, &camera) <= 60.0;
+            if std::env::var("PEPPER_TRACE").is_ok_and(|s| scene.name.starts_with(&s)) {
+                eprintln!(
+                    "TRACE t={t:.2} id={} who={who} angle={:.0} head={:.0} gaze={:?}±{:?} raw={:?} torso={:.0} est={:?} raw={:?} fov={:?} truth={truth_fov} seen={}",
+                    p.id,
+                    angle_to(truth.head_yaw, &truth.head, &camera),
+                    truth.head_yaw,
+                    p.gaze_yaw_deg.map(|v| v.round()),
+                    p.gaze_yaw_sigma_deg.map(|v| v.round()),
+                    p.gaze_yaw_raw_deg.map(|v| v.round()),
+                    truth.torso_yaw,
+                    p.torso_yaw_deg.map(|v| v.round()),
+                    p.torso_yaw_raw_deg.map(|v| v.round()),
+                    p.robot_in_fov,
+                    p.seen
+                );
+            }
             scores.fov_total += 1;
             if p.robot_in_fov.unwrap_or(false) == truth_fov {
                 scores.fov_agree += 1;
             } else if std::env::var("PEPPER_FOV_DEBUG").is_ok() {
                 eprintln!(
-                    "FOV {} t={t:.2} id={} truth_angle={:.0} head={:.0} torso={:.0} src={:?} gaze={:?} torso_est={:?} seen={}",
+                    "FOV {} t={t:.2} id={} truth_angle={:.0} head={:.0} torso={:.0} src={:?} gaze={:?}±{:?} raw={:?} torso_est={:?} seen={}",
                     scene.name,
                     p.id,
                     angle_to(truth.head_yaw, &truth.head, &camera),
@@ -197,6 +213,8 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
                     truth.torso_yaw,
                     p.fov_source,
                     p.gaze_yaw_deg.map(|v| v.round()),
+                    p.gaze_yaw_sigma_deg.map(|v| v.round()),
+                    p.gaze_yaw_raw_deg.map(|v| v.round()),
                     p.torso_yaw_deg.map(|v| v.round()),
                     p.seen
                 );
