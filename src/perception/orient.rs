@@ -187,6 +187,18 @@ const BODY_PAIRS: [(Kp, Kp); 4] = [
 /// A body side stays visible until it turns this far from the camera (cosine).
 const BODY_VISIBLE_COS: f32 = -0.75;
 
+/// How gradually a body side goes from seen to hidden around its cosine: the width of a
+/// logistic in the cosine (about 7 degrees).
+const BODY_VISIBLE_WIDTH: f32 = 0.12;
+
+/// How gradually a face point does: the cut-off varies with the face (how far the nose stands
+/// out, how deep the eyes sit, the head's pitch), so the chance it is seen falls as a normal
+/// distribution's CDF of the cosine with this spread. A sharp cut-off (the body's) turned a
+/// few degrees of difference into a gaze bias of 5-6 degrees just past the far eye's cut-off,
+/// where the robot leaves the person's field of view; the normal's light tails still say a
+/// face pointing away is hidden.
+const FACE_VISIBLE_SD: f32 = 0.5;
+
 /// The other side's keypoint of the same name.
 pub fn mirror(k: Kp) -> Kp {
     use Kp::*;
@@ -253,12 +265,22 @@ fn score_densities(score: f32) -> (f32, f32) {
     (visible, hidden)
 }
 
-/// Log-likelihood of a keypoint's score (its [`score_densities`]) given how squarely its
-/// surface faces the camera (the cosine with the direction to it) and the cosine above which
-/// such a surface is seen.
-fn visibility_ll((visible, hidden): (f32, f32), facing_cos: f32, visible_above: f32) -> f32 {
-    let p = sigmoid((facing_cos - visible_above) / 0.12);
-    (p * visible + (1.0 - p) * hidden).ln()
+/// Log-likelihood of a keypoint's score (its [`score_densities`]) given the chance that it
+/// is seen.
+fn visibility_ll((visible, hidden): (f32, f32), p_seen: f32) -> f32 {
+    (p_seen * visible + (1.0 - p_seen) * hidden).ln()
+}
+
+/// The chance that a body keypoint is seen, from how squarely its side faces the camera (the
+/// cosine with the direction to it).
+fn chance_body_seen(facing_cos: f32) -> f32 {
+    sigmoid((facing_cos - BODY_VISIBLE_COS) / BODY_VISIBLE_WIDTH)
+}
+
+/// The chance that a face keypoint is seen, from the cosine of its surface with the
+/// direction to the camera and the cosine above which such a point is seen.
+fn chance_face_point_seen(facing_cos: f32, visible_above: f32) -> f32 {
+    0.5 * (1.0 + libm::erff((facing_cos - visible_above) / (FACE_VISIBLE_SD * std::f32::consts::SQRT_2)))
 }
 
 fn unit(deg: f32) -> Vector2<f32> {
@@ -352,8 +374,8 @@ impl<'a> Cues<'a> {
                 }
             }
             // The left side faces the camera when l points back along the line of sight.
-            ll += visibility_ll(self.densities[a as usize], -l_along, BODY_VISIBLE_COS);
-            ll += visibility_ll(self.densities[b as usize], l_along, BODY_VISIBLE_COS);
+            ll += visibility_ll(self.densities[a as usize], chance_body_seen(-l_along));
+            ll += visibility_ll(self.densities[b as usize], chance_body_seen(l_along));
         }
         ll
     }
@@ -375,7 +397,7 @@ impl<'a> Cues<'a> {
                 swr2 += w * r * r;
             }
             let facing = (f * vf + l * vs).dot(&-self.along);
-            ll += visibility_ll(self.densities[label as usize], facing, above);
+            ll += visibility_ll(self.densities[label as usize], chance_face_point_seen(facing, above));
         }
         // The head's centre across the line of sight: fitted, held near the torso's midline.
         if let Some((m, s)) = self.midline {
@@ -653,6 +675,26 @@ mod tests {
             worst = worst.max(err(t.yaw_deg, yaw));
         }
         assert!(worst < 4.0, "worst torso error {worst} deg");
+    }
+
+    #[test]
+    fn a_face_point_seen_a_little_past_its_expected_cut_off_does_not_pull_the_gaze() {
+        // The helper's far eye is hidden from 53 degrees off the line to the camera, the
+        // head model's from 71: between the two the far eye is scored as hidden while the
+        // model expects to see it. The geometry must still win: the helper's face differs
+        // from the model's by a few millimetres, worth up to 3.5 degrees here; a sharp
+        // cut-off in the model gave 7.4 just past 53.
+        let params = OrientParams::default();
+        let at = Vector2::new(3.0, 0.0);
+        let mut worst: f32 = 0.0;
+        for off in (40..=85).step_by(3) {
+            for side in [-1.0f32, 1.0] {
+                let head = wrap_deg(180.0 + side * off as f32);
+                let g = orient(&person(at, 180.0 + side * 20.0, head), &params, 0.0025).gaze.expect("a gaze");
+                worst = worst.max(err(g.yaw_deg, head));
+            }
+        }
+        assert!(worst < 4.5, "worst gaze error {worst} deg");
     }
 
     #[test]

@@ -186,13 +186,15 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
             let truth_fov = angle_to(truth.head_yaw, &truth.head, &camera) <= 60.0;
             if std::env::var("PEPPER_TRACE").is_ok_and(|s| scene.name.starts_with(&s)) {
                 eprintln!(
-                    "TRACE t={t:.2} id={} who={who} angle={:.0} head={:.0} gaze={:?}±{:?} raw={:?} torso={:.0} est={:?} raw={:?} fov={:?} truth={truth_fov} seen={}",
+                    "TRACE t={t:.2} id={} who={who} at=({:.2},{:.2}) angle={:.1} head={:.1} gaze={:?}±{:?} raw={:?} torso={:.0} est={:?} raw={:?} fov={:?} truth={truth_fov} seen={}",
                     p.id,
+                    truth.head.x - camera.x,
+                    truth.head.y - camera.y,
                     angle_to(truth.head_yaw, &truth.head, &camera),
                     truth.head_yaw,
-                    p.gaze_yaw_deg.map(|v| v.round()),
+                    p.gaze_yaw_deg.map(|v| (v * 10.0).round() / 10.0),
                     p.gaze_yaw_sigma_deg.map(|v| v.round()),
-                    p.gaze_yaw_raw_deg.map(|v| v.round()),
+                    p.gaze_yaw_raw_deg.map(|v| (v * 10.0).round() / 10.0),
                     truth.torso_yaw,
                     p.torso_yaw_deg.map(|v| v.round()),
                     p.torso_yaw_raw_deg.map(|v| v.round()),
