@@ -141,6 +141,9 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
     let mut scores = Scores::default();
     let mut last_id: HashMap<usize, u32> = HashMap::new();
     let frames = (scene.duration * 30.0) as usize;
+    // Debugging switches, read once per scene.
+    let fov_debug = std::env::var("PEPPER_FOV_DEBUG").is_ok();
+    let trace = std::env::var("PEPPER_TRACE").is_ok_and(|s| scene.name.starts_with(&s));
     for i in 0..frames {
         let t = i as f64 / 30.0;
         let poses = (scene.poses)(t as f32);
@@ -158,7 +161,7 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
             scores.position_m.add((Vector3::from(p.position).xy() - truth.pelvis.xy()).norm());
             if last_id.insert(who, p.id).is_some_and(|prev| prev != p.id) {
                 scores.id_switches += 1;
-                if std::env::var("PEPPER_FOV_DEBUG").is_ok() {
+                if fov_debug {
                     eprintln!(
                         "SWITCH {} t={t:.2} who={who} id={} seen={} pos={:?} truth={:?} all={:?}",
                         scene.name,
@@ -184,7 +187,7 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
             // The truth: the robot (the camera) within half the 120 degree field of view of
             // the head's direction; a face not seen says "not in view".
             let truth_fov = angle_to(truth.head_yaw, &truth.head, &camera) <= 60.0;
-            if std::env::var("PEPPER_TRACE").is_ok_and(|s| scene.name.starts_with(&s)) {
+            if trace {
                 eprintln!(
                     "TRACE t={t:.2} id={} who={who} at=({:.2},{:.2}) angle={:.1} head={:.1} gaze={:?}±{:?} raw={:?} torso={:.0} est={:?} raw={:?} fov={:?} truth={truth_fov} seen={}",
                     p.id,
@@ -205,7 +208,7 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
             scores.fov_total += 1;
             if p.robot_in_fov.unwrap_or(false) == truth_fov {
                 scores.fov_agree += 1;
-            } else if std::env::var("PEPPER_FOV_DEBUG").is_ok() {
+            } else if fov_debug {
                 eprintln!(
                     "FOV {} t={t:.2} id={} truth_angle={:.0} head={:.0} torso={:.0} src={:?} gaze={:?}±{:?} raw={:?} torso_est={:?} seen={}",
                     scene.name,
