@@ -1,5 +1,6 @@
 //! The perception stages on the simulated scenes, scored on every frame where a person is in
-//! view: coverage, torso yaw (and in profile), gaze, field of view, ID switches, position.
+//! view: coverage, torso yaw (and in profile), gaze, whether the yaws' sigmas are not overconfident,
+//! field of view, ID switches, position.
 //! The settings were tuned on seeds 7 and 8; the bounds are asserted on held-out seeds 101 and
 //! 102. Writes the table to `target/tmp/synthetic-accuracy.md` (copied into docs/accuracy.md).
 
@@ -67,6 +68,13 @@ fn assert_meets_the_bar(scenes: &[Scores], all: &Scores, seeds: &[u64]) {
     assert!(all.gaze.p90() <= 30.0, "seeds {seeds:?}: gaze p90 {}", all.gaze.p90());
     assert!(all.fov_accuracy() >= 0.97, "seeds {seeds:?}: field-of-view accuracy {:.4}", all.fov_accuracy());
     assert!(all.position_m.median() <= 0.08, "seeds {seeds:?}: position median {}", all.position_m.median());
+    // The reported sigmas are not overconfident: a normal error lies within two sigmas 95.4 %
+    // of the time (within one, 68.3 %). The simulated keypoints are cleaner than a real
+    // network's, so a sigma too small here would be more so on a robot.
+    for (what, z) in [("torso", &all.torso_z), ("gaze", &all.gaze_z)] {
+        let (one, two) = (z.share_within(1.0), z.share_within(2.0));
+        assert!(one >= 0.683 && two >= 0.95, "seeds {seeds:?}: {what} errors within 1 / 2 sigma {one:.3} / {two:.3}");
+    }
     for (scene, s) in SCENES.iter().zip(scenes) {
         // Per scene and per seed: at most one ID switch.
         let name = scene.name;

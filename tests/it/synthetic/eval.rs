@@ -42,6 +42,11 @@ impl Errors {
         self.quantile(0.9)
     }
 
+    /// The share of the errors at most `x`; NaN when empty.
+    pub fn share_within(&self, x: f32) -> f64 {
+        self.0.iter().filter(|&&e| e <= x).count() as f64 / self.0.len() as f64
+    }
+
     pub fn extend(&mut self, other: &Errors) {
         self.0.extend_from_slice(&other.0);
     }
@@ -59,6 +64,10 @@ pub struct Scores {
     pub torso: Errors,
     pub torso_profile: Errors,
     pub gaze: Errors,
+    /// The same errors in units of the sigma reported with them (`torso_yaw_sigma_deg`,
+    /// `gaze_yaw_sigma_deg`).
+    pub torso_z: Errors,
+    pub gaze_z: Errors,
     pub fov_agree: usize,
     pub fov_total: usize,
     pub position_m: Errors,
@@ -84,6 +93,8 @@ impl Scores {
         self.torso.extend(&o.torso);
         self.torso_profile.extend(&o.torso_profile);
         self.gaze.extend(&o.gaze);
+        self.torso_z.extend(&o.torso_z);
+        self.gaze_z.extend(&o.gaze_z);
         self.fov_agree += o.fov_agree;
         self.fov_total += o.fov_total;
         self.position_m.extend(&o.position_m);
@@ -177,12 +188,15 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
             if let Some(yaw) = p.torso_yaw_deg {
                 let e = wrap(yaw - truth.torso_yaw);
                 scores.torso.add(e);
+                scores.torso_z.add(e / p.torso_yaw_sigma_deg.expect("a torso yaw comes with its sigma"));
                 if (70.0..=110.0).contains(&view) {
                     scores.torso_profile.add(e);
                 }
             }
             if let Some(yaw) = p.gaze_yaw_deg {
-                scores.gaze.add(wrap(yaw - truth.head_yaw));
+                let e = wrap(yaw - truth.head_yaw);
+                scores.gaze.add(e);
+                scores.gaze_z.add(e / p.gaze_yaw_sigma_deg.expect("a gaze yaw comes with its sigma"));
             }
             // The truth: the robot (the camera) within half the 120 degree field of view of
             // the head's direction; a face not seen says "not in view".
@@ -232,7 +246,7 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
 /// A Markdown table row of a scene's scores.
 pub fn row(name: &str, s: &Scores) -> String {
     format!(
-        "| {name} | {} | {:.1} % | {:.1} / {:.1} | {:.1} ({}) | {:.1} / {:.1} ({}) | {:.1} % | {} | {:.3} | {} |",
+        "| {name} | {} | {:.1} % | {:.1} / {:.1} | {:.1} ({}) | {:.1} / {:.1} ({}) | {:.0} / {:.0} %; {:.0} / {:.0} % | {:.1} % | {} | {:.3} | {} |",
         s.frames,
         100.0 * s.coverage(),
         s.torso.median(),
@@ -242,6 +256,10 @@ pub fn row(name: &str, s: &Scores) -> String {
         s.gaze.median(),
         s.gaze.p90(),
         s.gaze.n(),
+        100.0 * s.torso_z.share_within(1.0),
+        100.0 * s.torso_z.share_within(2.0),
+        100.0 * s.gaze_z.share_within(1.0),
+        100.0 * s.gaze_z.share_within(2.0),
         100.0 * s.fov_accuracy(),
         s.id_switches,
         s.position_m.median(),
@@ -249,4 +267,4 @@ pub fn row(name: &str, s: &Scores) -> String {
     )
 }
 
-pub const HEADER: &str = "| scene | frames | coverage | torso yaw error median / p90 (deg) | in profile, median (frames) | gaze error median / p90 (frames) | field-of-view accuracy | ID switches | position error median (m) | ghosts |\n|---|---|---|---|---|---|---|---|---|---|";
+pub const HEADER: &str = "| scene | frames | coverage | torso yaw error median / p90 (deg) | in profile, median (frames) | gaze error median / p90 (frames) | errors within 1 / 2 sigma, torso; gaze | field-of-view accuracy | ID switches | position error median (m) | ghosts |\n|---|---|---|---|---|---|---|---|---|---|---|";
