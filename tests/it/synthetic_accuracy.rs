@@ -57,8 +57,8 @@ fn accuracy_on_held_out_seeds_meets_the_bar() {
     assert_meets_the_bar(held_out(), &all, &HELD_OUT_SEEDS);
 }
 
-/// The bar over all scenes, and per scene and run at most one ID switch and coverage
-/// of at least 85 %.
+/// The bar over all scenes, and per scene and run at most one ID switch, coverage of
+/// at least 85 % and a field-of-view accuracy of 97 % clear of the field of view's edge.
 fn assert_meets_the_bar(scenes: &[Scores], all: &Scores, seeds: &[u64]) {
     assert!(all.coverage() >= 0.95, "seeds {seeds:?}: coverage {:.3}", all.coverage());
     assert!(all.torso.median() <= 4.0, "seeds {seeds:?}: torso median {}", all.torso.median());
@@ -84,6 +84,11 @@ fn assert_meets_the_bar(scenes: &[Scores], all: &Scores, seeds: &[u64]) {
             s.worst_scene_switches
         );
         assert!(s.coverage() >= 0.85, "seeds {seeds:?}: {name}: coverage {:.3}", s.coverage());
+        // Per scene, where the robot is not within a few degrees of the edge of the person's
+        // field of view, the 97 % field-of-view accuracy holds; at the edge (up to 11 % of a
+        // scene's frames) a few degrees of gaze error flip the answer.
+        let clear = s.fov_clear_of_edge.share();
+        assert!(clear >= 0.97, "seeds {seeds:?}: {name}: field-of-view accuracy clear of the edge {clear:.4}");
     }
 }
 

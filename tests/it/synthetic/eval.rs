@@ -52,6 +52,36 @@ impl Errors {
     }
 }
 
+/// How often an answer agrees with the truth.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Agreement {
+    pub agree: usize,
+    pub total: usize,
+}
+
+impl Agreement {
+    pub fn add(&mut self, agrees: bool) {
+        self.total += 1;
+        self.agree += usize::from(agrees);
+    }
+
+    pub fn share(&self) -> f64 {
+        self.agree as f64 / self.total.max(1) as f64
+    }
+
+    pub fn merge(&mut self, o: &Agreement) {
+        self.agree += o.agree;
+        self.total += o.total;
+    }
+}
+
+/// Half the field of view: the robot is in view within this angle of the head's direction.
+pub const HALF_FOV_DEG: f32 = 60.0;
+
+/// Frames whose robot is within this of the field of view's edge are "at the edge", where a
+/// few degrees of gaze error flip the answer.
+pub const EDGE_DEG: f32 = 5.0;
+
 /// Scores of one scene (or of several, merged).
 #[derive(Clone, Debug, Default)]
 pub struct Scores {
@@ -68,8 +98,10 @@ pub struct Scores {
     /// `gaze_yaw_sigma_deg`).
     pub torso_z: Errors,
     pub gaze_z: Errors,
-    pub fov_agree: usize,
-    pub fov_total: usize,
+    /// `robot_in_fov` against the truth on every matched frame, and on those where the robot
+    /// is more than [`EDGE_DEG`] from the edge of the person's true field of view.
+    pub fov: Agreement,
+    pub fov_clear_of_edge: Agreement,
     pub position_m: Errors,
     pub id_switches: usize,
     /// The most ID switches in any one scene merged in.
@@ -82,7 +114,12 @@ impl Scores {
     }
 
     pub fn fov_accuracy(&self) -> f64 {
-        self.fov_agree as f64 / self.fov_total.max(1) as f64
+        self.fov.share()
+    }
+
+    /// The share of the matched frames with the robot within [`EDGE_DEG`] of the edge.
+    pub fn at_the_edge(&self) -> f64 {
+        1.0 - self.fov_clear_of_edge.total as f64 / self.fov.total.max(1) as f64
     }
 
     pub fn merge(&mut self, o: &Scores) {
@@ -95,8 +132,8 @@ impl Scores {
         self.gaze.extend(&o.gaze);
         self.torso_z.extend(&o.torso_z);
         self.gaze_z.extend(&o.gaze_z);
-        self.fov_agree += o.fov_agree;
-        self.fov_total += o.fov_total;
+        self.fov.merge(&o.fov);
+        self.fov_clear_of_edge.merge(&o.fov_clear_of_edge);
         self.position_m.extend(&o.position_m);
         self.id_switches += o.id_switches;
         self.worst_scene_switches = self.worst_scene_switches.max(o.id_switches).max(o.worst_scene_switches);
@@ -200,14 +237,15 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
             }
             // The truth: the robot (the camera) within half the 120 degree field of view of
             // the head's direction; a face not seen says "not in view".
-            let truth_fov = angle_to(truth.head_yaw, &truth.head, &camera) <= 60.0;
+            let truth_angle = angle_to(truth.head_yaw, &truth.head, &camera);
+            let truth_fov = truth_angle <= HALF_FOV_DEG;
             if trace {
                 eprintln!(
                     "TRACE t={t:.2} id={} who={who} at=({:.2},{:.2}) angle={:.1} head={:.1} gaze={:?}±{:?} raw={:?} torso={:.0} est={:?} raw={:?} fov={:?} truth={truth_fov} seen={}",
                     p.id,
                     truth.head.x - camera.x,
                     truth.head.y - camera.y,
-                    angle_to(truth.head_yaw, &truth.head, &camera),
+                    truth_angle,
                     truth.head_yaw,
                     p.gaze_yaw_deg.map(|v| (v * 10.0).round() / 10.0),
                     p.gaze_yaw_sigma_deg.map(|v| v.round()),
@@ -219,15 +257,17 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
                     p.seen
                 );
             }
-            scores.fov_total += 1;
-            if p.robot_in_fov.unwrap_or(false) == truth_fov {
-                scores.fov_agree += 1;
-            } else if fov_debug {
+            let agrees = p.robot_in_fov.unwrap_or(false) == truth_fov;
+            scores.fov.add(agrees);
+            if (truth_angle - HALF_FOV_DEG).abs() > EDGE_DEG {
+                scores.fov_clear_of_edge.add(agrees);
+            }
+            if !agrees && fov_debug {
                 eprintln!(
                     "FOV {} t={t:.2} id={} truth_angle={:.0} head={:.0} torso={:.0} src={:?} gaze={:?}±{:?} raw={:?} torso_est={:?} seen={}",
                     scene.name,
                     p.id,
-                    angle_to(truth.head_yaw, &truth.head, &camera),
+                    truth_angle,
                     truth.head_yaw,
                     truth.torso_yaw,
                     p.fov_source,
@@ -246,7 +286,7 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
 /// A Markdown table row of a scene's scores.
 pub fn row(name: &str, s: &Scores) -> String {
     format!(
-        "| {name} | {} | {:.1} % | {:.1} / {:.1} | {:.1} ({}) | {:.1} / {:.1} ({}) | {:.0} / {:.0} %; {:.0} / {:.0} % | {:.1} % | {} | {:.3} | {} |",
+        "| {name} | {} | {:.1} % | {:.1} / {:.1} | {:.1} ({}) | {:.1} / {:.1} ({}) | {:.0} / {:.0} %; {:.0} / {:.0} % | {:.1} % | {:.1} % ({:.0} % at the edge) | {} | {:.3} | {} |",
         s.frames,
         100.0 * s.coverage(),
         s.torso.median(),
@@ -261,10 +301,12 @@ pub fn row(name: &str, s: &Scores) -> String {
         100.0 * s.gaze_z.share_within(1.0),
         100.0 * s.gaze_z.share_within(2.0),
         100.0 * s.fov_accuracy(),
+        100.0 * s.fov_clear_of_edge.share(),
+        100.0 * s.at_the_edge(),
         s.id_switches,
         s.position_m.median(),
         s.ghosts,
     )
 }
 
-pub const HEADER: &str = "| scene | frames | coverage | torso yaw error median / p90 (deg) | in profile, median (frames) | gaze error median / p90 (frames) | errors within 1 / 2 sigma, torso; gaze | field-of-view accuracy | ID switches | position error median (m) | ghosts |\n|---|---|---|---|---|---|---|---|---|---|---|";
+pub const HEADER: &str = "| scene | frames | coverage | torso yaw error median / p90 (deg) | in profile, median (frames) | gaze error median / p90 (frames) | errors within 1 / 2 sigma, torso; gaze | field-of-view accuracy | the same, the robot more than 5 degrees from the edge (frames within 5) | ID switches | position error median (m) | ghosts |\n|---|---|---|---|---|---|---|---|---|---|---|---|";
