@@ -57,7 +57,13 @@ pub fn angle_to(dir: Vector2<f32>, from: &Vector3<f32>, to: &Vector3<f32>) -> Op
 
 /// Whether the robot at `robot` is inside the field of view of a head at `head` looking along `gaze`.
 pub fn robot_in_fov(head: &Vector3<f32>, gaze: Vector2<f32>, robot: &Vector3<f32>, params: &FovParams) -> Option<bool> {
-    angle_to(gaze, head, robot).map(|a| a <= params.fov_deg / 2.0)
+    angle_to(gaze, head, robot).map(|a| within_fov(a, params))
+}
+
+/// Whether the robot, `view_angle_deg` off the direction a person looks, is inside their field
+/// of view.
+pub fn within_fov(view_angle_deg: f32, params: &FovParams) -> bool {
+    view_angle_deg <= params.fov_deg / 2.0
 }
 
 /// Whether a torso at `position` facing `torso` has its back to the robot.

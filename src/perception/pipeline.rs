@@ -11,7 +11,7 @@ use serde::ser::SerializeMap;
 use super::camera::Intrinsics;
 use super::decode::{area, intersection};
 use super::depth::DepthImage;
-use super::fov::{FovParams, engaged_with_hysteresis, robot_in_fov, turned_away};
+use super::fov::{FovParams, angle_to, engaged_with_hysteresis, turned_away, within_fov};
 use super::frames::OutputFrame;
 use super::keypoints::{KEYPOINT_NAMES, MISSING, NUM_KEYPOINTS, Person2D};
 use super::lift::{LiftParams, Person3D, lift};
@@ -65,6 +65,10 @@ pub struct PersonState {
     /// Whether the robot is in this person's 120 degree field of view (from the gaze, or from
     /// the torso when the gaze is missing); null when neither is known.
     pub robot_in_fov: Option<bool>,
+    /// The horizontal angle between where the person looks (as for `robot_in_fov`) and the
+    /// direction from their head to the robot, degrees in [0, 180]: `robot_in_fov` is this at
+    /// most half `fov.fov_deg`. Near the edge a consumer can apply its own margin or hysteresis.
+    pub robot_view_angle_deg: Option<f32>,
     /// What `robot_in_fov` was judged from: `"gaze"`, `"torso"`, or null.
     pub fov_source: Option<&'static str>,
     pub turned_away: Option<bool>,
@@ -253,7 +257,8 @@ impl Perceiver {
             let gaze = t.gaze.map(|e| Heading::from_yaw_deg(e.yaw_deg));
             let head = person.head().unwrap_or(t.position + Vector3::z() * 0.65);
             let look = gaze.map(|g| (g, "gaze")).or(torso.map(|h| (h, "torso")));
-            let robot_in_fov = look.and_then(|(h, _)| robot_in_fov(&head, h.dir, &camera, &p.fov));
+            let robot_view_angle_deg = look.and_then(|(h, _)| angle_to(h.dir, &head, &camera));
+            let robot_in_fov = robot_view_angle_deg.map(|a| within_fov(a, &p.fov));
             let mut kp = [None; NUM_KEYPOINTS];
             for (o, k) in kp.iter_mut().zip(&person.keypoints) {
                 *o = k.as_ref().map(arr);
@@ -276,6 +281,7 @@ impl Perceiver {
                 torso_yaw_raw_deg: raw.and_then(|o| o.torso).map(|e| e.yaw_deg),
                 gaze_yaw_raw_deg: raw.and_then(|o| o.gaze).map(|e| e.yaw_deg),
                 robot_in_fov,
+                robot_view_angle_deg,
                 fov_source: robot_in_fov.and(look.map(|(_, source)| source)),
                 turned_away: torso.and_then(|h| turned_away(&t.position, h.dir, &camera, &p.fov)),
                 engaged: false,

@@ -67,6 +67,10 @@ fn assert_meets_the_bar(scenes: &[Scores], all: &Scores, seeds: &[u64]) {
     assert!(all.gaze.median() <= 10.0, "seeds {seeds:?}: gaze median {}", all.gaze.median());
     assert!(all.gaze.p90() <= 30.0, "seeds {seeds:?}: gaze p90 {}", all.gaze.p90());
     assert!(all.fov_accuracy() >= 0.97, "seeds {seeds:?}: field-of-view accuracy {:.4}", all.fov_accuracy());
+    // The angle `robot_in_fov` is judged from is as good as the gaze it comes from.
+    let angle = all.view_angle.median();
+    println!("seeds {seeds:?}: robot_view_angle_deg error median {angle:.1} / p90 {:.1}", all.view_angle.p90());
+    assert!(angle <= all.gaze.median() + 1.0, "seeds {seeds:?}: robot_view_angle_deg median error {angle}");
     assert!(all.position_m.median() <= 0.08, "seeds {seeds:?}: position median {}", all.position_m.median());
     // The reported sigmas are not overconfident: a normal error lies within two sigmas 95.4 %
     // of the time (within one, 68.3 %). The simulated keypoints are cleaner than a real

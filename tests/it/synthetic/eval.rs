@@ -102,6 +102,9 @@ pub struct Scores {
     /// is more than [`EDGE_DEG`] from the edge of the person's true field of view.
     pub fov: Agreement,
     pub fov_clear_of_edge: Agreement,
+    /// `robot_view_angle_deg` against the true angle between the head's direction and the
+    /// robot.
+    pub view_angle: Errors,
     pub position_m: Errors,
     pub id_switches: usize,
     /// The most ID switches in any one scene merged in.
@@ -134,6 +137,7 @@ impl Scores {
         self.gaze_z.extend(&o.gaze_z);
         self.fov.merge(&o.fov);
         self.fov_clear_of_edge.merge(&o.fov_clear_of_edge);
+        self.view_angle.extend(&o.view_angle);
         self.position_m.extend(&o.position_m);
         self.id_switches += o.id_switches;
         self.worst_scene_switches = self.worst_scene_switches.max(o.id_switches).max(o.worst_scene_switches);
@@ -257,6 +261,15 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
                     p.seen
                 );
             }
+            if let Some(angle) = p.robot_view_angle_deg {
+                scores.view_angle.add(angle - truth_angle);
+            }
+            assert_eq!(
+                p.robot_in_fov,
+                p.robot_view_angle_deg.map(|a| a <= HALF_FOV_DEG),
+                "{}: robot_in_fov is the view angle within the half field of view",
+                scene.name
+            );
             let agrees = p.robot_in_fov.unwrap_or(false) == truth_fov;
             scores.fov.add(agrees);
             if (truth_angle - HALF_FOV_DEG).abs() > EDGE_DEG {
