@@ -50,6 +50,13 @@ fn replays_a_recording_into_tracked_people() {
             (q[0].as_f64().unwrap() - half.cos()).abs() < 1e-4 && (q[3].as_f64().unwrap() - half.sin()).abs() < 1e-4
         );
         assert_eq!(p["robot_in_fov"], true);
+        assert_eq!(p["fov_source"], "gaze");
+        // Facing along -x from 2 and 3 m ahead, 1.1 m to the side: the robot 29 and 20 degrees
+        // off where they look.
+        let angle = p["robot_view_angle_deg"].as_f64().expect("the view angle is in the JSON");
+        let (x, y) = (p["position"][0].as_f64().unwrap(), p["position"][1].as_f64().unwrap());
+        let truth = y.abs().atan2(x).to_degrees();
+        assert!((angle - truth).abs() < 10.0, "robot_view_angle_deg {angle}, truth {truth:.1}");
         assert_eq!(p["turned_away"], false);
         let kp = p["keypoints_3d"].as_object().unwrap();
         assert_eq!(kp.len(), 17);
