@@ -55,13 +55,8 @@ pub fn angle_to(dir: Vector2<f32>, from: &Vector3<f32>, to: &Vector3<f32>) -> Op
     Some(cos.acos().to_degrees())
 }
 
-/// Whether the robot at `robot` is inside the field of view of a head at `head` looking along `gaze`.
-pub fn robot_in_fov(head: &Vector3<f32>, gaze: Vector2<f32>, robot: &Vector3<f32>, params: &FovParams) -> Option<bool> {
-    angle_to(gaze, head, robot).map(|a| within_fov(a, params))
-}
-
-/// Whether the robot, `view_angle_deg` off the direction a person looks, is inside their field
-/// of view.
+/// Whether the robot, `view_angle_deg` off the direction a person looks (the [`angle_to`] it
+/// from their head), is inside their field of view.
 pub fn within_fov(view_angle_deg: f32, params: &FovParams) -> bool {
     view_angle_deg <= params.fov_deg / 2.0
 }
@@ -102,6 +97,9 @@ mod tests {
         let robot = Vector3::zeros();
         let p = FovParams::default();
         let look = |deg: f32| Vector2::new((180.0 - deg).to_radians().cos(), (180.0 - deg).to_radians().sin());
+        let robot_in_fov = |head: &Vector3<f32>, gaze, robot: &Vector3<f32>, p: &FovParams| {
+            angle_to(gaze, head, robot).map(|a| within_fov(a, p))
+        };
         assert_eq!(robot_in_fov(&head, look(0.0), &robot, &p), Some(true));
         assert_eq!(robot_in_fov(&head, look(59.0), &robot, &p), Some(true));
         assert_eq!(robot_in_fov(&head, look(-59.0), &robot, &p), Some(true));

@@ -266,7 +266,7 @@ pub fn run_scene(scene: &Scene, noise: SensorNoise, seed: u64, params: &Perceive
             }
             assert_eq!(
                 p.robot_in_fov,
-                p.robot_view_angle_deg.map(|a| a <= HALF_FOV_DEG),
+                p.robot_view_angle_deg.map(|a| a <= params.fov.fov_deg / 2.0),
                 "{}: robot_in_fov is the view angle within the half field of view",
                 scene.name
             );
