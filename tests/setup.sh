@@ -15,6 +15,21 @@ if ! command -v cargo >/dev/null 2>&1; then
     exit 2
 fi
 
+# Disk space first: a fresh build and test run takes about 8 GiB (target/debug 6, target/release
+# 1.5, .venv 0.6); a full disk would otherwise fail deep inside a C++ build script with no word
+# of why. What target/ already holds counts towards it.
+target_dir=${CARGO_TARGET_DIR:-target}
+mkdir -p "$target_dir"
+need_kib=$((8 * 1024 * 1024 - $(du -sk "$target_dir" | cut -f1)))
+[ "$need_kib" -lt $((1024 * 1024)) ] && need_kib=$((1024 * 1024))
+free_kib=$(df -Pk "$target_dir" | awk 'NR == 2 { print $4 }')
+if [ "$free_kib" -lt "$need_kib" ]; then
+    echo "error: only $((free_kib / 1024)) MiB free on the file system of $target_dir;" \
+        "building and testing pepper-kit needs about $((need_kib / 1024)) MiB more there." \
+        "Free some space (old clones and their target/ directories) and run this again." >&2
+    exit 4
+fi
+
 missing=()
 while read -r pkg; do
     [ -z "$pkg" ] && continue
