@@ -11,7 +11,9 @@
 //!   once in target/bench-frames from the sample photos, shifted and cropped so each differs)
 //!   through the code `pepper-kit detect` runs ([`pepper_kit::cli::sequence`]): file decoding,
 //!   preprocessing, the network, decode + NMS, then lift/orient/track/FOV; one thread, and
-//!   pipelined (decoding a frame ahead on a second thread). Frames per second against
+//!   pipelined (decoding a frame ahead on a second thread); also with ONNX Runtime's threads
+//!   spinning, and with the network on one core (the other left to the worker, as on the
+//!   Jetson, whose network runs on the GPU). Frames per second against
 //!   `1 / session.run`, the two timed in turns within each pass ([`Interleaved`]), with a
 //!   control that times the bare network against itself the same way;
 //! - rect against square: the people found on the two sample photos (count, box IoU,
@@ -44,6 +46,9 @@ use synthetic::{SensorNoise, Simulator, at, d435_intrinsics};
 
 /// The rect input with ONNX Runtime's threads spinning between operators.
 const SPINNING: &str = "rect 640x384, spinning threads";
+/// The rect input with the network on one intra-op thread, leaving the other core to the
+/// worker, as the Jetson's GPU leaves its CPU cores: what pipelining gives when a core is free.
+const ONE_CORE: &str = "rect 640x384, network on 1 core";
 
 /// Frames in each benchmark sequence.
 const FRAMES: usize = 60;
@@ -387,16 +392,23 @@ fn main() {
             let python = std::env::var_os("PEPPER_KIT_ULTRALYTICS_PYTHON")
                 .map(PathBuf::from)
                 .unwrap_or_else(|| root.join("target/bench-venv/bin/python"));
-            let (mut bare_rect, mut bare_square, mut bare_spin) = (Vec::new(), Vec::new(), Vec::new());
-            // ONNX Runtime's own default, spinning threads (`onnxruntime.spinning = true`), for comparison.
-            let spinning = pepper_kit::config::RuntimeSettings { spinning: true, ..settings.onnxruntime.clone() };
-            let spin_model = PoseModel::load(&root.join("models/yolo11n-pose-dynamic.onnx"), &spinning, [640, 640]);
-            let mut spin = Detector::new(spin_model.expect("the dynamic model loaded above"), params);
+            let (mut bare_rect, mut bare_square, mut bare_spin, mut bare_single) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            // The rect detector with other ONNX Runtime settings: its own default, spinning
+            // threads (`onnxruntime.spinning = true`), and one intra-op thread.
+            let rect_with = |runtime: pepper_kit::config::RuntimeSettings| {
+                let model = PoseModel::load(&root.join("models/yolo11n-pose-dynamic.onnx"), &runtime, [640, 640]);
+                Detector::new(model.expect("the dynamic model loaded above"), params)
+            };
+            let mut spin =
+                rect_with(pepper_kit::config::RuntimeSettings { spinning: true, ..settings.onnxruntime.clone() });
+            let mut single =
+                rect_with(pepper_kit::config::RuntimeSettings { threads: 1, ..settings.onnxruntime.clone() });
             let mut passes: std::collections::BTreeMap<(&str, &str, &str), Passes> = Default::default();
             let mut ultra: std::collections::BTreeMap<&str, (Vec<f64>, u64, String)> = Default::default();
             let mut ultra_error = None;
             for (_, _, paths) in &files {
-                for det in [&mut rect, &mut square, &mut spin] {
+                for det in [&mut rect, &mut square, &mut spin, &mut single] {
                     sequence_pass(det, &image, paths, pepper_kit::cli::sequence::AHEAD); // warm up
                 }
             }
@@ -412,6 +424,7 @@ fn main() {
                         ("rect 640x384", &mut rect, &mut bare_rect),
                         ("square 640x640", &mut square, &mut bare_square),
                         (SPINNING, &mut spin, &mut bare_spin),
+                        (ONE_CORE, &mut single, &mut bare_single),
                     ] {
                         for (mode, ahead) in [("one thread", 0), ("pipelined", pepper_kit::cli::sequence::AHEAD)] {
                             let (timing, n) = sequence_pass(det, &image, paths, ahead);
@@ -432,7 +445,12 @@ fn main() {
                 }
             }
             let fps: std::collections::BTreeMap<_, _> = passes.iter().map(|(k, v)| (*k, v.figures())).collect();
-            for (input, v) in [("rect 640x384", &bare_rect), ("square 640x640", &bare_square), (SPINNING, &bare_spin)] {
+            for (input, v) in [
+                ("rect 640x384", &bare_rect),
+                ("square 640x640", &bare_square),
+                (SPINNING, &bare_spin),
+                (ONE_CORE, &bare_single),
+            ] {
                 let name = format!("network alone (bare session.run), {input}, CPU");
                 results.push(Timing { name, median_ms: median(v), p90_ms: percentile(v, 0.9), runs: v.len() });
             }
@@ -453,7 +471,7 @@ fn main() {
             };
             let met: Vec<String> = fps
                 .iter()
-                .filter(|((_, input, mode), _)| *mode == "pipelined" && *input != SPINNING)
+                .filter(|((_, input, mode), _)| *mode == "pipelined" && *input != SPINNING && *input != ONE_CORE)
                 .map(|((kind, input, _), c)| {
                     format!("{kind} {input} {:.3}{}", c.ratio, if c.ratio >= 0.95 { "" } else { " (missed)" })
                 })
@@ -461,6 +479,14 @@ fn main() {
             sequence_notes.push(format!(
                 "\nGoal fps >= 0.95 x (1 / session.run), pipelined, all passes pooled: {}.",
                 met.join(", ")
+            ));
+            let free_core: Vec<String> = ["JPEG", "PNG"]
+                .iter()
+                .map(|kind| format!("{kind} {:.3}", fps[&(*kind, ONE_CORE, "pipelined")].ratio))
+                .collect();
+            sequence_notes.push(format!(
+                "The same with a core left free ({ONE_CORE}, pipelined, pooled): {}.",
+                free_core.join(", ")
             ));
             sequence_notes.push(format!(
                 "Control, the bare network itself as the frame (1.000 if the method were exact), {PASSES} passes: timed as above {}; as a whole pass (mean) against the median of bare runs before and after it {}.",

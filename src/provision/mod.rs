@@ -24,6 +24,10 @@ use crate::remote::secret::Secret;
 use crate::remote::sudo::{Host, show};
 use crate::remote::{RunOptions, StreamKind};
 
+/// The longest one action of a step may take before it is called failed: a source build on the
+/// Jetson (a job, re-attached to if the link drops) or a command such as a large apt install.
+const ACTION_TIME_LIMIT: std::time::Duration = std::time::Duration::from_secs(4 * 3600);
+
 /// What the technician wants on the Jetson. `Debug` shows no secret.
 #[derive(Clone, Debug)]
 pub struct Wanted {
@@ -390,14 +394,8 @@ fn run_step(
         match action {
             Action::Job(j) => {
                 let mut on_progress = |what: &str| progress(step, what);
-                // Polled often at first (a quick build), then every 5 s; a build is given 4 h.
-                match job::run(
-                    host,
-                    j,
-                    std::time::Duration::from_secs(5),
-                    std::time::Duration::from_secs(4 * 3600),
-                    &mut on_progress,
-                ) {
+                // Polled often at first (a quick build), then every 5 s.
+                match job::run(host, j, std::time::Duration::from_secs(5), ACTION_TIME_LIMIT, &mut on_progress) {
                     Ok(job::Outcome::Done { reattached, seconds }) => {
                         let how = if reattached { "re-attached, finished" } else { "finished" };
                         rep.note = Some(format!("{} {how} after {:.1} min", j.unit(), seconds / 60.0));
@@ -426,11 +424,8 @@ fn run_step(
                         progress(step, &l);
                     }
                 };
-                let opts = RunOptions {
-                    timeout: Some(std::time::Duration::from_secs(4 * 3600)),
-                    stdin: None,
-                    on_output: Some(&mut on_output),
-                };
+                let opts =
+                    RunOptions { timeout: Some(ACTION_TIME_LIMIT), stdin: None, on_output: Some(&mut on_output) };
                 match host.exec_root(argv, opts) {
                     Ok(out) if out.success() => {}
                     Ok(out) => {
