@@ -377,8 +377,12 @@ fn run_writes_the_status_file_every_second_and_a_last_time_on_exit() {
     // The bag plays colour at 5 Hz: over 3 s that is 5 Hz, give or take a frame.
     let input = last["input_hz"].as_f64().unwrap();
     assert!((3.5..6.5).contains(&input), "input {input} Hz: {last}");
+    // Both rates are over the same window, so the frames processed in it may include two that
+    // arrived before it began: the one in the network then and the pair waiting for it (the
+    // node keeps no more). Measured once: 5.87 processed against 5.55 Hz in.
     let processed = last["processed_hz"].as_f64().unwrap();
-    assert!(processed > 0.0 && processed <= input + 0.01, "{last}");
+    let two_frames_hz = 2.0 / pepper_kit::ros::status_file::RATE_WINDOW_S;
+    assert!(processed > 0.0 && processed <= input + two_frames_hz, "{last}");
     // Each processed frame is one colour frame (drops count both streams' unpaired messages).
     assert!(last["frames_processed"].as_u64() <= last["frames_in"].as_u64(), "{last}");
     assert!(last["drops"].is_u64() && last["people"].is_u64(), "{last}");
