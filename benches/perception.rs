@@ -392,8 +392,6 @@ fn main() {
             let python = std::env::var_os("PEPPER_KIT_ULTRALYTICS_PYTHON")
                 .map(PathBuf::from)
                 .unwrap_or_else(|| root.join("target/bench-venv/bin/python"));
-            let (mut bare_rect, mut bare_square, mut bare_spin, mut bare_single) =
-                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             // The rect detector with other ONNX Runtime settings: its own default, spinning
             // threads (`onnxruntime.spinning = true`), and one intra-op thread.
             let rect_with = |runtime: pepper_kit::config::RuntimeSettings| {
@@ -420,15 +418,14 @@ fn main() {
                 control.0.push(interleaved);
                 control.1.push(pass);
                 for (kind, dir, paths) in &files {
-                    for (input, det, bare) in [
-                        ("rect 640x384", &mut rect, &mut bare_rect),
-                        ("square 640x640", &mut square, &mut bare_square),
-                        (SPINNING, &mut spin, &mut bare_spin),
-                        (ONE_CORE, &mut single, &mut bare_single),
+                    for (input, det) in [
+                        ("rect 640x384", &mut rect),
+                        ("square 640x640", &mut square),
+                        (SPINNING, &mut spin),
+                        (ONE_CORE, &mut single),
                     ] {
                         for (mode, ahead) in [("one thread", 0), ("pipelined", pepper_kit::cli::sequence::AHEAD)] {
                             let (timing, n) = sequence_pass(det, &image, paths, ahead);
-                            bare.extend(&timing.bare_ms);
                             passes.entry((*kind, input, mode)).or_default().add(timing, n);
                         }
                     }
@@ -445,14 +442,15 @@ fn main() {
                 }
             }
             let fps: std::collections::BTreeMap<_, _> = passes.iter().map(|(k, v)| (*k, v.figures())).collect();
-            for (input, v) in [
-                ("rect 640x384", &bare_rect),
-                ("square 640x640", &bare_square),
-                (SPINNING, &bare_spin),
-                (ONE_CORE, &bare_single),
-            ] {
+            for input in ["rect 640x384", "square 640x640", SPINNING, ONE_CORE] {
+                // The bare runs of all the input's passes, both files and both modes.
+                let v: Vec<f64> = passes
+                    .iter()
+                    .filter(|((_, i, _), _)| *i == input)
+                    .flat_map(|(_, p)| p.pooled.bare_ms.iter().copied())
+                    .collect();
                 let name = format!("network alone (bare session.run), {input}, CPU");
-                results.push(Timing { name, median_ms: median(v), p90_ms: percentile(v, 0.9), runs: v.len() });
+                results.push(Timing { name, median_ms: median(&v), p90_ms: percentile(&v, 0.9), runs: v.len() });
             }
             for ((kind, input, mode), c) in &fps {
                 sequence_table.push(format!(
@@ -471,7 +469,7 @@ fn main() {
             };
             let met: Vec<String> = fps
                 .iter()
-                .filter(|((_, input, mode), _)| *mode == "pipelined" && *input != SPINNING && *input != ONE_CORE)
+                .filter(|((_, input, mode), _)| *mode == "pipelined" && ![SPINNING, ONE_CORE].contains(input))
                 .map(|((kind, input, _), c)| {
                     format!("{kind} {input} {:.3}{}", c.ratio, if c.ratio >= 0.95 { "" } else { " (missed)" })
                 })
