@@ -15,7 +15,12 @@
 //!   spinning, and with the network on one core (the other left to the worker, as on the
 //!   Jetson, whose network runs on the GPU). Frames per second against
 //!   `1 / session.run`, the two timed in turns within each pass ([`Interleaved`]), with a
-//!   control that times the bare network against itself the same way;
+//!   control that times the bare network against itself the same way. The goal's two
+//!   configurations (rect, pipelined, JPEG and PNG) and the control get [`GOAL_PASSES`] more
+//!   passes, and their pooled ratios a 95 % interval (a bootstrap over the passes);
+//! - two stand-ins for the read-ahead worker in those same rounds ([`StandIn`]): one that only
+//!   computes and one that only streams memory, each for as long as a JPEG's decoding, to tell
+//!   which of the two slows the network;
 //! - rect against square: the people found on the two sample photos (count, box IoU,
 //!   keypoint distances) and the speed gain;
 //! - Ultralytics' own `predict` on the same sequences (benches/ultralytics_predict.py) when a
@@ -33,12 +38,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use image::RgbImage;
-use pepper_kit::cli::sequence::detect_images_ahead;
+use pepper_kit::cli::sequence::{AHEAD, Spares, detect_images_ahead};
 use pepper_kit::config::Settings;
+use pepper_kit::perception::ahead::run_ahead;
 use pepper_kit::perception::decode::{decode, iou};
 use pepper_kit::perception::depth::{DepthData, DepthImage};
 use pepper_kit::perception::frames::OutputFrame;
-use pepper_kit::perception::model::{Detector, InputShape, PoseModel};
+use pepper_kit::perception::model::{Detector, InputShape, PoseModel, Prepared};
 use pepper_kit::perception::pipeline::{PerceiveParams, Perceiver};
 use pepper_kit::perception::{Person2D, model::anchors_for};
 use synthetic::body::Pose;
@@ -50,10 +56,40 @@ const SPINNING: &str = "rect 640x384, spinning threads";
 /// worker, as the Jetson's GPU leaves its CPU cores: what pipelining gives when a core is free.
 const ONE_CORE: &str = "rect 640x384, network on 1 core";
 
+/// CPU time a stand-in worker spends on each frame ([`stand_in_pass`]): about a JPEG's decoding.
+const STAND_IN_MS: f64 = 5.0;
+
+/// What a stand-in for the read-ahead worker does with each frame's [`STAND_IN_MS`] of CPU
+/// time, in place of reading a file: which of the two slows the network on the other core.
+#[derive(Clone, Copy, PartialEq)]
+enum StandIn {
+    /// Arithmetic in registers: CPU time and nothing else.
+    Computing,
+    /// Copying between two 6 MiB buffers: memory traffic, as decoding a 1280x720 frame writes
+    /// 2.7 MB of image and 2.9 MB of tensor.
+    StreamingMemory,
+}
+
+impl StandIn {
+    fn name(self) -> &'static str {
+        match self {
+            StandIn::Computing => "rect 640x384, a stand-in worker computing 5 ms",
+            StandIn::StreamingMemory => "rect 640x384, a stand-in worker streaming memory 5 ms",
+        }
+    }
+}
+
 /// Frames in each benchmark sequence.
 const FRAMES: usize = 60;
 /// Timed passes over each sequence (pooled; the median and lowest pass are reported too).
 const PASSES: usize = 7;
+/// More passes of the goal's two configurations (the default rect input, pipelined, JPEG and
+/// PNG) and of the control, after the others: a pass's ratio spreads by about 0.04 on this
+/// machine, so 7 passes pool to within about 0.015 of the true figure, too wide for a 0.95 goal
+/// met by a few percent; 7 + 24 narrow it to about 0.007.
+const GOAL_PASSES: usize = 24;
+/// Resamples of the passes for the pooled ratio's 95 % interval.
+const RESAMPLES: usize = 4000;
 
 struct Timing {
     name: String,
@@ -153,7 +189,7 @@ const BARE_BETWEEN: usize = 6;
 /// gave 0.83-1.12 of itself. Instead the pass is cut into stretches of [`STRETCH`] frames with
 /// [`BARE_BETWEEN`] bare runs after each, so both see the same fraction of a second.
 ///
-/// The worker keeps running ahead across the bare runs: it is [`pepper_kit::cli::sequence::AHEAD`]
+/// The worker keeps running ahead across the bare runs: it is [`AHEAD`]
 /// frames ahead when a stretch starts, as in the steady state of a long sequence. During the
 /// first bare run after a stretch it finishes the frame it had in hand; that run's excess over
 /// the mean of the bare runs after it is the stretch's work and is counted to the stretch. The
@@ -197,32 +233,91 @@ impl Interleaved {
 
     /// Frames per second in the stretches, the mean bare session.run (ms), and their product.
     fn figures(&self) -> (f64, f64, f64) {
-        let fps = self.counted as f64 / self.stretch_s;
-        let bare = mean(&self.bare_ms);
+        self.totals().figures()
+    }
+
+    fn totals(&self) -> Totals {
+        Totals {
+            frames: self.counted as f64,
+            frame_s: self.stretch_s,
+            bare_ms: self.bare_ms.iter().sum(),
+            bare_runs: self.bare_ms.len() as f64,
+        }
+    }
+}
+
+/// What a pass adds to a pool: the frames counted and their time, the bare runs and theirs.
+#[derive(Clone, Copy, Default)]
+struct Totals {
+    frames: f64,
+    frame_s: f64,
+    bare_ms: f64,
+    bare_runs: f64,
+}
+
+impl Totals {
+    fn add(self, o: Totals) -> Totals {
+        Totals {
+            frames: self.frames + o.frames,
+            frame_s: self.frame_s + o.frame_s,
+            bare_ms: self.bare_ms + o.bare_ms,
+            bare_runs: self.bare_runs + o.bare_runs,
+        }
+    }
+
+    /// Frames per second, the mean bare session.run (ms), and their product.
+    fn figures(self) -> (f64, f64, f64) {
+        let (fps, bare) = (self.frames / self.frame_s, self.bare_ms / self.bare_runs);
         (fps, bare, fps * bare / 1000.0)
     }
+}
+
+/// The 95 % interval of the pooled `fps x session.run` of `passes`: the passes resampled with
+/// replacement (a bootstrap, with a fixed seed), each resample pooled like the passes themselves.
+fn pooled_interval(passes: &[Totals]) -> (f64, f64) {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(95);
+    let ratios: Vec<f64> = (0..RESAMPLES)
+        .map(|_| {
+            let pool =
+                (0..passes.len()).fold(Totals::default(), |t, _| t.add(passes[rng.random_range(0..passes.len())]));
+            pool.figures().2
+        })
+        .collect();
+    (percentile(&ratios, 0.025), percentile(&ratios, 0.975))
 }
 
 /// One configuration's passes: pooled, and each pass's `fps x session.run`.
 #[derive(Default)]
 struct Passes {
     pooled: Interleaved,
-    ratios: Vec<f64>,
+    each: Vec<Totals>,
     people: usize,
 }
 
 impl Passes {
     /// Adds a pass that found `people`.
     fn add(&mut self, pass: Interleaved, people: usize) {
-        self.ratios.push(pass.figures().2);
+        self.each.push(pass.totals());
         self.pooled.pool(pass);
         self.people = people;
     }
 
     fn figures(&self) -> Configuration {
         let (fps, bare_ms, ratio) = self.pooled.figures();
-        let (median_pass, lowest_pass) = (median(&self.ratios), percentile(&self.ratios, 0.0));
-        Configuration { fps, bare_ms, ratio, people: self.people, median_pass, lowest_pass }
+        let ratios: Vec<f64> = self.each.iter().map(|t| t.figures().2).collect();
+        let (median_pass, lowest_pass) = (median(&ratios), percentile(&ratios, 0.0));
+        let interval = pooled_interval(&self.each);
+        Configuration {
+            fps,
+            bare_ms,
+            ratio,
+            interval,
+            passes: ratios.len(),
+            people: self.people,
+            median_pass,
+            lowest_pass,
+        }
     }
 }
 
@@ -231,8 +326,10 @@ struct Configuration {
     fps: f64,
     /// Mean bare session.run between the stretches.
     bare_ms: f64,
-    /// `fps x session.run`, pooled.
+    /// `fps x session.run`, pooled, and its 95 % interval over the passes.
     ratio: f64,
+    interval: (f64, f64),
+    passes: usize,
     people: usize,
     /// The ratio's median and lowest pass.
     median_pass: f64,
@@ -273,9 +370,56 @@ fn sequence_pass(det: &mut Detector, image: &RgbImage, paths: &[PathBuf], ahead:
     (timing, people)
 }
 
+/// This thread's CPU time (ms).
+fn thread_cpu_ms() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 / 1e6
+}
+
+/// A pipelined pass like [`sequence_pass`]'s, but the worker, instead of reading files, does
+/// `load` for [`STAND_IN_MS`] of its CPU time and hands over a copy of `image`'s tensor.
+fn stand_in_pass(det: &mut Detector, image: &RgbImage, load: StandIn) -> Interleaved {
+    let mut template = Prepared::default();
+    det.preprocessor().prepare_into(image, &mut template);
+    det.preprocess(image);
+    let (back, spare) = Spares::default().split();
+    let (mut from, mut to) = (vec![1u8; 6 << 20], vec![0u8; 6 << 20]);
+    let mut timing = Interleaved::default();
+    let template = &template;
+    run_ahead(
+        0..FRAMES,
+        AHEAD,
+        move |_| {
+            let (start, mut x) = (thread_cpu_ms(), 0u64);
+            while thread_cpu_ms() - start < STAND_IN_MS {
+                if load == StandIn::Computing {
+                    for i in 0..2000 {
+                        x = black_box(x.wrapping_mul(6364136223846793005).wrapping_add(i));
+                    }
+                } else {
+                    to.copy_from_slice(&from);
+                    std::mem::swap(&mut from, &mut to);
+                }
+            }
+            let mut prepared = spare.try_recv().unwrap_or_default();
+            prepared.clone_from(template);
+            prepared
+        },
+        |prepared| {
+            black_box(det.detect_prepared(&prepared).unwrap());
+            let _ = back.send(prepared);
+            timing.after_frame(det, FRAMES);
+            ControlFlow::<()>::Continue(())
+        },
+    );
+    timing
+}
+
 /// The method's own spread: the bare network itself as the "frame", timed as [`sequence_pass`]
 /// times a sequence (interleaved), and as a pass between bare runs before and after it.
-fn control_pass(det: &mut Detector, image: &RgbImage) -> (f64, f64) {
+fn control_pass(det: &mut Detector, image: &RgbImage) -> (Interleaved, f64) {
     det.preprocess(image);
     let mut timing = Interleaved::default();
     for _ in 0..FRAMES {
@@ -289,7 +433,14 @@ fn control_pass(det: &mut Detector, image: &RgbImage) -> (f64, f64) {
     }
     let pass_fps = FRAMES as f64 / t.elapsed().as_secs_f64();
     around.extend(bare_runs(det, image, 8));
-    (timing.figures().2, pass_fps * median(&around) / 1000.0)
+    (timing, pass_fps * median(&around) / 1000.0)
+}
+
+/// A control pass added to the control's passes (interleaved) and whole-pass ratios.
+fn add_control_pass(control: &mut (Passes, Vec<f64>), det: &mut Detector, image: &RgbImage) {
+    let (interleaved, pass) = control_pass(det, image);
+    control.0.add(interleaved, 0);
+    control.1.push(pass);
 }
 
 /// The bare network: `session.run` on a preprocessed zidane frame, output not read.
@@ -407,16 +558,14 @@ fn main() {
             let mut ultra_error = None;
             for (_, _, paths) in &files {
                 for det in [&mut rect, &mut square, &mut spin, &mut single] {
-                    sequence_pass(det, &image, paths, pepper_kit::cli::sequence::AHEAD); // warm up
+                    sequence_pass(det, &image, paths, AHEAD); // warm up
                 }
             }
-            let mut control: (Vec<f64>, Vec<f64>) = Default::default();
+            let mut control: (Passes, Vec<f64>) = Default::default();
             // Round robin: every configuration once per round, so that they all see the same
             // load; within a pass, frames and bare runs take turns (see `Interleaved`).
             for _ in 0..PASSES {
-                let (interleaved, pass) = control_pass(&mut rect, &image);
-                control.0.push(interleaved);
-                control.1.push(pass);
+                add_control_pass(&mut control, &mut rect, &image);
                 for (kind, dir, paths) in &files {
                     for (input, det) in [
                         ("rect 640x384", &mut rect),
@@ -424,7 +573,7 @@ fn main() {
                         (SPINNING, &mut spin),
                         (ONE_CORE, &mut single),
                     ] {
-                        for (mode, ahead) in [("one thread", 0), ("pipelined", pepper_kit::cli::sequence::AHEAD)] {
+                        for (mode, ahead) in [("one thread", 0), ("pipelined", AHEAD)] {
                             let (timing, n) = sequence_pass(det, &image, paths, ahead);
                             passes.entry((*kind, input, mode)).or_default().add(timing, n);
                         }
@@ -437,6 +586,27 @@ fn main() {
                                 (e.1, e.2) = (people, version);
                             }
                             Err(e) => ultra_error = Some(e),
+                        }
+                    }
+                }
+            }
+            // The goal's two configurations, the control and the two stand-in workers, more
+            // rounds (see GOAL_PASSES), in turns as above.
+            let stand_ins = [StandIn::Computing, StandIn::StreamingMemory];
+            for round in 0..GOAL_PASSES {
+                let slots = 1 + files.len() + stand_ins.len();
+                for k in 0..slots {
+                    match (k + round) % slots {
+                        0 => add_control_pass(&mut control, &mut rect, &image),
+                        f if f <= files.len() => {
+                            let (kind, _, paths) = &files[f - 1];
+                            let (timing, n) = sequence_pass(&mut rect, &image, paths, AHEAD);
+                            passes.entry((*kind, "rect 640x384", "pipelined")).or_default().add(timing, n);
+                        }
+                        f => {
+                            let load = stand_ins[f - 1 - files.len()];
+                            let timing = stand_in_pass(&mut rect, &image, load);
+                            passes.entry(("none", load.name(), "pipelined")).or_default().add(timing, 0);
                         }
                     }
                 }
@@ -469,9 +639,18 @@ fn main() {
             };
             let met: Vec<String> = fps
                 .iter()
-                .filter(|((_, input, mode), _)| *mode == "pipelined" && ![SPINNING, ONE_CORE].contains(input))
+                .filter(|((kind, input, mode), _)| {
+                    *mode == "pipelined" && *kind != "none" && ![SPINNING, ONE_CORE].contains(input)
+                })
                 .map(|((kind, input, _), c)| {
-                    format!("{kind} {input} {:.3}{}", c.ratio, if c.ratio >= 0.95 { "" } else { " (missed)" })
+                    format!(
+                        "{kind} {input} {:.3}{} (95 % interval {:.3}-{:.3}, {} passes)",
+                        c.ratio,
+                        if c.ratio >= 0.95 { "" } else { " (missed)" },
+                        c.interval.0,
+                        c.interval.1,
+                        c.passes
+                    )
                 })
                 .collect();
             sequence_notes.push(format!(
@@ -482,13 +661,30 @@ fn main() {
                 .iter()
                 .map(|kind| format!("{kind} {:.3}", fps[&(*kind, ONE_CORE, "pipelined")].ratio))
                 .collect();
+            let stand_in_figures: Vec<String> = stand_ins
+                .iter()
+                .map(|load| {
+                    let c = &fps[&("none", load.name(), "pipelined")];
+                    format!("{} {:.3} (95 % interval {:.3}-{:.3})", load.name(), c.ratio, c.interval.0, c.interval.1)
+                })
+                .collect();
+            sequence_notes.push(format!(
+                "Stand-ins for the worker, no files ({GOAL_PASSES} passes, pooled): {}.",
+                stand_in_figures.join("; ")
+            ));
             sequence_notes.push(format!(
                 "The same with a core left free ({ONE_CORE}, pipelined, pooled): {}.",
                 free_core.join(", ")
             ));
+            let c = control.0.figures();
+            let per_pass: Vec<f64> = control.0.each.iter().map(|t| t.figures().2).collect();
             sequence_notes.push(format!(
-                "Control, the bare network itself as the frame (1.000 if the method were exact), {PASSES} passes: timed as above {}; as a whole pass (mean) against the median of bare runs before and after it {}.",
-                spread(&control.0),
+                "Control, the bare network itself as the frame (1.000 if the method were exact), {} passes: timed as above, pooled {:.3} (95 % interval {:.3}-{:.3}), per pass {}; as a whole pass (mean) against the median of bare runs before and after it {}.",
+                c.passes,
+                c.ratio,
+                c.interval.0,
+                c.interval.1,
+                spread(&per_pass),
                 spread(&control.1)
             ));
 
@@ -588,7 +784,8 @@ fn main() {
     }
     if !sequence_table.is_empty() {
         println!(
-            "\nThe whole frame over {FRAMES} files of 1280x720 (decode file, preprocess, network, decode + NMS, lift/orient/track/FOV); fps over stretches of {STRETCH} frames, session.run timed between them ({BARE_BETWEEN} runs each); fps, session.run and their product over all {PASSES} passes pooled, and the product's median and lowest pass:\n"
+            "\nThe whole frame over {FRAMES} files of 1280x720 (decode file, preprocess, network, decode + NMS, lift/orient/track/FOV); fps over stretches of {STRETCH} frames, session.run timed between them ({BARE_BETWEEN} runs each); fps, session.run and their product over all passes pooled ({PASSES}; {} for the goal's two pipelined rect 640x384 rows), and the product's median and lowest pass:\n",
+            PASSES + GOAL_PASSES
         );
         println!(
             "| files | input | mode | fps | session.run (ms) | 1 / session.run | fps x session.run | median pass | lowest pass | people |\n|---|---|---|---|---|---|---|---|---|---|"
