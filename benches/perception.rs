@@ -85,8 +85,8 @@ const FRAMES: usize = 60;
 const PASSES: usize = 7;
 /// More passes of the goal's two configurations (the default rect input, pipelined, JPEG and
 /// PNG) and of the control, after the others: a pass's ratio spreads by about 0.04 on this
-/// machine, so 7 passes pool to within about 0.015 of the true figure, too wide for a 0.95 goal
-/// met by a few percent; 7 + 24 narrow it to about 0.007.
+/// machine, and a 0.95 goal met by a few percent needs the pooled figure's 95 % interval
+/// narrower than the +-0.02 that 7 passes can give (+-0.01 measured with 7 + 24).
 const GOAL_PASSES: usize = 24;
 /// Resamples of the passes for the pooled ratio's 95 % interval.
 const RESAMPLES: usize = 4000;
