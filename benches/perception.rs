@@ -224,18 +224,7 @@ impl Interleaved {
         self.since = Some(Instant::now());
     }
 
-    /// Adds another pass's stretches and bare runs to these.
-    fn pool(&mut self, other: Interleaved) {
-        self.counted += other.counted;
-        self.stretch_s += other.stretch_s;
-        self.bare_ms.extend(other.bare_ms);
-    }
-
-    /// Frames per second in the stretches, the mean bare session.run (ms), and their product.
-    fn figures(&self) -> (f64, f64, f64) {
-        self.totals().figures()
-    }
-
+    /// The pass's frames and bare runs, to be pooled with other passes'.
     fn totals(&self) -> Totals {
         Totals {
             frames: self.counted as f64,
@@ -287,11 +276,11 @@ fn pooled_interval(passes: &[Totals]) -> (f64, f64) {
     (percentile(&ratios, 0.025), percentile(&ratios, 0.975))
 }
 
-/// One configuration's passes: pooled, and each pass's `fps x session.run`.
+/// One configuration's passes: each pass's totals, and all their bare runs.
 #[derive(Default)]
 struct Passes {
-    pooled: Interleaved,
     each: Vec<Totals>,
+    bare_ms: Vec<f64>,
     people: usize,
 }
 
@@ -299,12 +288,12 @@ impl Passes {
     /// Adds a pass that found `people`.
     fn add(&mut self, pass: Interleaved, people: usize) {
         self.each.push(pass.totals());
-        self.pooled.pool(pass);
+        self.bare_ms.extend(pass.bare_ms);
         self.people = people;
     }
 
     fn figures(&self) -> Configuration {
-        let (fps, bare_ms, ratio) = self.pooled.figures();
+        let (fps, bare_ms, ratio) = self.each.iter().copied().fold(Totals::default(), Totals::add).figures();
         let ratios: Vec<f64> = self.each.iter().map(|t| t.figures().2).collect();
         let (median_pass, lowest_pass) = (median(&ratios), percentile(&ratios, 0.0));
         let interval = pooled_interval(&self.each);
@@ -617,7 +606,7 @@ fn main() {
                 let v: Vec<f64> = passes
                     .iter()
                     .filter(|((_, i, _), _)| *i == input)
-                    .flat_map(|(_, p)| p.pooled.bare_ms.iter().copied())
+                    .flat_map(|(_, p)| p.bare_ms.iter().copied())
                     .collect();
                 let name = format!("network alone (bare session.run), {input}, CPU");
                 results.push(Timing { name, median_ms: median(&v), p90_ms: percentile(&v, 0.9), runs: v.len() });
